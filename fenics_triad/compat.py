@@ -1,0 +1,176 @@
+"""Everything that differs between dolfinx 0.5.2 (Debian 12) and 0.9.0 (Debian 13).
+
+Shims probe features, as scifem's compat.py does; no version numbers are compared
+and no other module branches on the dolfinx version.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from dolfinx import mesh as dmesh
+
+__all__ = [
+    "ScalarType",
+    "cell_dofs",
+    "cell_size",
+    "eval_expression",
+    "expression",
+    "form",
+    "mesh_cell",
+    "mixed_space",
+    "model_to_mesh",
+    "petsc_vec",
+    "quadrature_points",
+    "quadrature_space",
+    "scalar_space",
+    "vector_space",
+    "write_meshtags",
+]
+
+_NEW = hasattr(fem, "functionspace")  # 0.7+: basix.ufl elements, functionspace()
+
+if _NEW:
+    import basix.ufl
+    from dolfinx import default_scalar_type as ScalarType
+else:
+    from petsc4py.PETSc import ScalarType  # noqa: N812
+
+#: FFCx options used for every form and Expression.
+FORM_OPTIONS = {"quadrature_degree": None, "sum_factorization": False}
+JIT_OPTIONS = {"cffi_extra_compile_args": ["-O2"], "timeout": 600}
+
+
+def mesh_cell(msh):
+    """The cell of a mesh as the element constructors want it."""
+    return msh.basix_cell() if _NEW else msh.ufl_cell()
+
+
+def _lagrange(msh, degree, shape=(), family="Lagrange"):
+    if _NEW:
+        return basix.ufl.element(family, msh.basix_cell(), degree, shape=shape or None)
+    if shape:
+        return ufl.VectorElement(family, msh.ufl_cell(), degree, dim=shape[0])
+    return ufl.FiniteElement(family, msh.ufl_cell(), degree)
+
+
+def _space(msh, element):
+    return fem.functionspace(msh, element) if _NEW else fem.FunctionSpace(msh, element)
+
+
+def vector_space(msh, degree: int = 1):
+    """Continuous Lagrange vector space of the mesh's geometric dimension."""
+    return _space(msh, _lagrange(msh, degree, (msh.geometry.dim,)))
+
+
+def scalar_space(msh, family: str = "DG", degree: int = 0):
+    """Scalar space (default DG0, one value per cell)."""
+    return _space(msh, _lagrange(msh, degree, (), family))
+
+
+def mixed_space(msh, degree: int, e33_degree: int):
+    """P_k displacement x DG_(k-1) out-of-plane strain, for 2D plane stress."""
+    u_el = _lagrange(msh, degree, (2,))
+    e_el = _lagrange(msh, e33_degree, (), "DG")
+    if _NEW:
+        return _space(msh, basix.ufl.mixed_element([u_el, e_el]))
+    return _space(msh, ufl.MixedElement([u_el, e_el]))
+
+
+def quadrature_space(msh, degree: int, size: int):
+    """Quadrature space with ``size`` values per point (the default scheme)."""
+    if _NEW:
+        el = basix.ufl.quadrature_element(
+            msh.basix_cell(), value_shape=(size,) if size > 1 else (), scheme="default",
+            degree=degree,
+        )
+    elif size > 1:
+        el = ufl.VectorElement("Quadrature", msh.ufl_cell(), degree, dim=size,
+                               quad_scheme="default")
+    else:
+        el = ufl.FiniteElement("Quadrature", msh.ufl_cell(), degree, quad_scheme="default")
+    return _space(msh, el)
+
+
+def quadrature_points(msh, degree: int) -> np.ndarray:
+    """Reference points of the default quadrature rule (the forms' dx rule)."""
+    import basix
+
+    cell = basix.cell.string_to_type(msh.topology.cell_name())
+    return basix.make_quadrature(cell, degree)[0]
+
+
+def _options(form_options, jit_options):
+    key = ("form_compiler_options", "jit_options") if _NEW else ("form_compiler_params",
+                                                                  "jit_params")
+    return {key[0]: form_options or {}, key[1]: {**JIT_OPTIONS, **(jit_options or {})}}
+
+
+def form(a, form_options=None, jit_options=None):
+    """fem.form with compiler and JIT options under either release's keywords."""
+    return fem.form(a, **_options(form_options, jit_options))
+
+
+def expression(e, points, form_options=None, jit_options=None):
+    """fem.Expression with the same options."""
+    return fem.Expression(e, points, **_options(form_options, jit_options))
+
+
+def eval_expression(expr, msh, cells) -> np.ndarray:
+    """Evaluate an Expression on local cells: (num_cells, points x value size)."""
+    cells = np.asarray(cells, dtype=np.int32)
+    return expr.eval(msh, cells) if _NEW else expr.eval(cells)
+
+
+def cell_dofs(V) -> np.ndarray:
+    """Dofmap as a (num_cells, dofs per cell) array of (blocked) dof indices."""
+    dm = V.dofmap.list
+    if hasattr(dm, "array"):
+        return dm.array.reshape(-1, V.dofmap.dof_layout.num_dofs)
+    return np.asarray(dm)
+
+
+def petsc_vec(u):
+    """The PETSc vector behind a Function."""
+    return u.x.petsc_vec if hasattr(u.x, "petsc_vec") else u.vector
+
+
+def cell_size(msh, cells) -> np.ndarray:
+    """Element size h (longest edge) of the given local cells."""
+    tdim = msh.topology.dim
+    cells = np.asarray(cells, dtype=np.int32)
+    msh.topology.create_entities(1)
+    if hasattr(msh, "h"):
+        return msh.h(tdim, cells)
+    from dolfinx import cpp
+
+    return cpp.mesh.h(msh, tdim, cells)
+
+
+def model_to_mesh(model, comm, rank: int, gdim: int):
+    """gmsh model -> (mesh, cell_tags, facet_tags)."""
+    from dolfinx.io import gmshio
+
+    out = gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+    if hasattr(out, "mesh"):  # 0.10's MeshData
+        return out.mesh, out.cell_tags, out.facet_tags
+    return out[0], out[1], out[2]
+
+
+def write_meshtags(xdmf, tags, msh) -> None:
+    """XDMFFile.write_meshtags under either signature."""
+    try:
+        xdmf.write_meshtags(tags, msh.geometry)
+    except TypeError:
+        xdmf.write_meshtags(tags)
+
+
+def num_local_cells(msh) -> int:
+    """Owned plus ghost cells on this rank."""
+    im = msh.topology.index_map(msh.topology.dim)
+    return im.size_local + im.num_ghosts
+
+
+def locate_entities_boundary(msh, dim, marker):
+    return dmesh.locate_entities_boundary(msh, dim, marker)

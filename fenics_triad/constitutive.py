@@ -1,0 +1,200 @@
+"""The microplane-triad composite: triad projections (4)-(9), geometric switch (10)-(11),
+triad assembly (12), damaged stresses (14), (18) and the iso-strain mix (2), as UFL.
+
+:class:`TriadComposite` turns a strain measure H (3 x 3 UFL) and damage into the
+stress T work-conjugate to H. History (the maxima of the driving strains) is a UFL
+vector laid out by :attr:`TriadComposite.history_names`; only the mechanisms the
+:class:`Effects` ask for appear in it and in the forms.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import ufl
+
+from . import damage as dmg
+from .elasticity import LocalStiffness, isotropic_stress, transversely_isotropic
+from .knit import Triads, plain_jersey
+from .parameters import Parameters, load_parameters
+
+__all__ = ["Effects", "TriadComposite", "geometric_switch", "triad_projections"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Effects:
+    """Which mechanisms enter the forms (all on: the paper's model)."""
+
+    matrix_damage: bool = True
+    yarn_axial_damage: bool = True
+    yarn_transverse_damage: bool = True
+    geometric_stage: bool = True
+
+    @property
+    def any_damage(self) -> bool:
+        return self.matrix_damage or self.yarn_axial_damage or self.yarn_transverse_damage
+
+
+def _vec(a):
+    return ufl.as_vector([float(x) for x in a])
+
+
+def triad_projections(H, n, m, l):
+    """Eqs. (4)-(9): strain components of H in the triad frame (n, m, l).
+
+    Returns:
+        (eps_N, eps_M, eps_L, eps_MN, eps_ML, eps_LN), tensorial shears.
+    """
+    eps_N = ufl.dot(n, H * n)
+    eps_M = ufl.dot(m, H * m)
+    eps_L = ufl.dot(l, H * l)
+    eps_MN = 0.5 * (ufl.dot(n, H * m) + ufl.dot(m, H * n))
+    eps_ML = 0.5 * (ufl.dot(m, H * l) + ufl.dot(l, H * m))
+    eps_LN = 0.5 * (ufl.dot(n, H * l) + ufl.dot(l, H * n))
+    return eps_N, eps_M, eps_L, eps_MN, eps_ML, eps_LN
+
+
+def geometric_switch(eps_N, eps_sw: float):
+    """Eq. (10)'s switching variable alpha: 0 below eps_sw, 1 - eps_sw/eps_N above."""
+    return ufl.conditional(
+        ufl.lt(eps_N, eps_sw), 0.0, 1 - eps_sw / ufl.max_value(eps_N, eps_sw)
+    )
+
+
+def _local_stress(C: LocalStiffness, e):
+    """sigma' = C' eps' in the triad frame; e = (N, M, L, MN, ML, LN), tensorial shears."""
+    s = [sum(float(C.normal[i, j]) * e[j] for j in range(3)) for i in range(3)]
+    return s + [2 * C.G_12 * e[3], 2 * C.G_23 * e[4], 2 * C.G_12 * e[5]]
+
+
+def _to_global(s, n, m, l):
+    """sigma = sum sigma'_ab e_a (x) e_b for the local components s."""
+    o = ufl.outer
+    return (
+        s[0] * o(n, n) + s[1] * o(m, m) + s[2] * o(l, l)
+        + s[3] * (o(n, m) + o(m, n)) + s[4] * (o(m, l) + o(l, m)) + s[5] * (o(n, l) + o(l, n))
+    )
+
+
+class TriadComposite:
+    """Iso-strain mix of damaged PDMS and K weighted triads of a knit stitch.
+
+    Args:
+        params: Table I (a :class:`Parameters`, mapping or TOML path; None: the paper's).
+        triads: the knit's triads (None: :func:`plain_jersey`).
+        effects: which mechanisms enter the forms.
+        plane: 2D plane stress (H block diagonal) or 3D.
+    """
+
+    def __init__(self, params=None, triads: Triads | None = None,
+                 effects: Effects = Effects(), plane: bool = True):
+        self.params: Parameters = load_parameters(params)
+        self.triads = plain_jersey() if triads is None else triads
+        self.effects = effects
+        self.plane = plane
+        self._C_yar = transversely_isotropic(self.params.yarn)
+        self._C_geo = transversely_isotropic(self.params.yarn_geometric)
+        t = self.triads
+        self._frames = [(_vec(t.n[k]), _vec(t.m[k]), _vec(t.l[k])) for k in range(len(t))]
+
+    # -- history layout --------------------------------------------------------------
+    @property
+    def history_names(self) -> list[str]:
+        """Names of the history maxima, in the order of the history vector."""
+        K, e = len(self.triads), self.effects
+        names = ["eps_m"] if e.matrix_damage else []
+        names += [f"eps_N{k + 1}" for k in range(K)] if e.yarn_axial_damage else []
+        names += [f"eps_T{k + 1}" for k in range(K)] if e.yarn_transverse_damage else []
+        return names
+
+    @property
+    def n_history(self) -> int:
+        return len(self.history_names)
+
+    def driving_strains(self, H) -> list:
+        """The strains that drive damage: eps_m^+ (13), eps_N (4), eps_T (17) per triad."""
+        e = self.effects
+        out = [dmg.max_principal_strain(H, self.plane)] if e.matrix_damage else []
+        proj = [triad_projections(H, *f) for f in self._frames]
+        if e.yarn_axial_damage:
+            out += [p[0] for p in proj]
+        if e.yarn_transverse_damage:
+            out += [dmg.transverse_strain(p[1], p[2]) for p in proj]
+        return out
+
+    def history_update(self, H, kappa_old):
+        """Irreversibility: kappa = max_value(kappa_old, driving strain(H)), componentwise."""
+        drive = self.driving_strains(H)
+        return ufl.as_vector([ufl.max_value(kappa_old[i], d) for i, d in enumerate(drive)])
+
+    # -- damage ----------------------------------------------------------------------
+    def damage(self, kappa, r=1.0):
+        """Damage from the history vector kappa: (omega_m, [omega_mu]) by (15), (16)-(20).
+
+        Mechanisms switched off give None. ``r`` is the crack-band ratio h / h_ref.
+        """
+        p, e, K = self.params, self.effects, len(self.triads)
+        i = 0
+        omega_m = None
+        if e.matrix_damage:
+            omega_m = dmg.matrix_damage(kappa[0], p.matrix, r)
+            i = 1
+        omega_N = [None] * K
+        if e.yarn_axial_damage:
+            omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, r)
+                       for k in range(K)]
+            i += K
+        omega_T = [None] * K
+        if e.yarn_transverse_damage:
+            omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage, r)
+                       for k in range(K)]
+        return omega_m, [dmg.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
+
+    # -- stress ----------------------------------------------------------------------
+    def triad_stress(self, H, k: int, omega=None):
+        """Stress of triad k in global axes: eqs. (4)-(11), damaged by (18)."""
+        n, m, l = self._frames[k]
+        e = triad_projections(H, n, m, l)
+        s_yar = _local_stress(self._C_yar, e)
+        if self.effects.geometric_stage and self.triads.geometric[k]:
+            alpha = geometric_switch(e[0], self.params.yarn_geometric.eps_sw)
+            s_geo = _local_stress(self._C_geo, e)
+            s = [(1 - alpha) * g + alpha * y for g, y in zip(s_geo, s_yar)]  # eq. (10)
+        else:
+            s = s_yar  # eq. (11)
+        sigma = _to_global(s, n, m, l)
+        return sigma if omega is None else (1 - omega) * sigma
+
+    def yarn_stress(self, H, omega_mu=None):
+        """Eq. (12): sigma^yar = sum_mu w_mu sigma^mu."""
+        omega_mu = omega_mu or [None] * len(self.triads)
+        w = self.triads.weights
+        return sum(float(w[k]) * self.triad_stress(H, k, omega_mu[k]) for k in range(len(w)))
+
+    def matrix_stress(self, H, omega_m=None):
+        """Eqs. (3), (14): sigma^mat = (1 - omega_m) C^mat : H."""
+        s = isotropic_stress(self.params.matrix, H)
+        return s if omega_m is None else (1 - omega_m) * s
+
+    def stress(self, H, damage=(None, None)):
+        """Eq. (2): T = phi_m sigma^mat + phi_y sigma^yar (damage as from :meth:`damage`)."""
+        omega_m, omega_mu = damage
+        phi = self.params.volume_fraction
+        return phi.matrix * self.matrix_stress(H, omega_m) + phi.yarn * self.yarn_stress(
+            H, omega_mu
+        )
+
+    def mean_yarn_damage(self, omega_mu):
+        """Weighted mean of the triads' damage, sum w_mu omega_mu."""
+        w = self.triads.weights
+        return sum(float(w[k]) * (o if o is not None else 0.0) for k, o in enumerate(omega_mu))
+
+    def max_yarn_damage(self, omega_mu):
+        """Largest damage among the triads."""
+        vals = [o for o in omega_mu if o is not None]
+        if not vals:
+            return ufl.as_ufl(0.0)
+        out = vals[0]
+        for o in vals[1:]:
+            out = ufl.max_value(out, o)
+        return out

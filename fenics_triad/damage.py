@@ -1,0 +1,86 @@
+"""Damage laws of the matrix (13)-(15) and the yarn (16)-(20) as UFL.
+
+Each law takes its driving strain (a history maximum, so damage never heals) and the
+crack-band ratio r = h / h_ref (1: the law as calibrated). The post-onset strain axis
+is stretched, eps~ = eps0 + (eps - eps0) r, so a band of width h dissipates what one of
+width h_ref does (design.md section 3); r = 1 gives the paper's law exactly.
+"""
+
+from __future__ import annotations
+
+import ufl
+
+from .parameters import Matrix, YarnAxialDamage, YarnTransverseDamage
+
+__all__ = [
+    "band_strain",
+    "matrix_damage",
+    "max_principal_strain",
+    "transverse_strain",
+    "yarn_axial_damage",
+    "yarn_damage",
+    "yarn_transverse_damage",
+]
+
+
+def band_strain(eps, eps0: float, r=1.0):
+    """Crack-band strain eps~ = eps0 + (eps - eps0) r above the onset eps0."""
+    if isinstance(r, int | float) and r == 1.0:
+        return eps
+    return ufl.conditional(ufl.gt(eps, eps0), eps0 + (eps - eps0) * r, eps)
+
+
+def _principal_2x2_max(a, b, d):
+    # largest eigenvalue of [[a, b], [b, d]]; the shift keeps the derivative finite at a = d, b = 0
+    return (a + d) / 2 + ufl.sqrt(((a - d) / 2) ** 2 + b**2 + 1e-24)
+
+
+def max_principal_strain(H, plane: bool = True):
+    """Eq. (13): eps_m^+ = <eps_1>_+, the largest principal strain if positive."""
+    if plane:
+        e1 = ufl.max_value(_principal_2x2_max(H[0, 0], H[0, 1], H[1, 1]), H[2, 2])
+    else:
+        from .kinematics import eigenvalues_sym3
+
+        e1 = eigenvalues_sym3(H)[0]
+    return ufl.max_value(e1, 0.0)
+
+
+def _linear_ramp(eps, eps0: float, eps1: float):
+    t = (eps - eps0) / (eps1 - eps0)
+    return ufl.conditional(ufl.le(eps, eps0), 0.0, ufl.conditional(ufl.ge(eps, eps1), 1.0, t))
+
+
+def matrix_damage(eps_m, mat: Matrix, r=1.0):
+    """Eq. (15): omega_m linear from eps_mc to eps_mf, driven by eps_m^+ of eq. (13)."""
+    return _linear_ramp(band_strain(eps_m, mat.eps_mc, r), mat.eps_mc, mat.eps_mf)
+
+
+def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0):
+    """Eq. (19): two-stage axial damage omega_N of a triad, driven by eps_N (eq. 4)."""
+    e = band_strain(eps_N, law.eps_N0, r)
+    es = ufl.max_value(e, law.eps_N0)  # keeps the inactive branches finite
+    stage2 = (1 + law.R_drop) * (1 - law.eps_N0 / es)
+    stage3 = 1 - law.R_1 / es * ufl.exp(-law.R_2 * (es - law.eps_N0) ** law.q)
+    return ufl.conditional(
+        ufl.le(e, law.eps_N0), 0.0, ufl.conditional(ufl.lt(e, law.eps_N1), stage2, stage3)
+    )
+
+
+def transverse_strain(eps_M, eps_L):
+    """Eq. (17): eps_T = sqrt(eps_M^2 + eps_L^2) (shifted by 1e-24 for a finite derivative)."""
+    return ufl.sqrt(eps_M**2 + eps_L**2 + 1e-24)
+
+
+def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0):
+    """Eq. (20): omega_T linear from eps_T0 to eps_Tc."""
+    return _linear_ramp(band_strain(eps_T, law.eps_T0, r), law.eps_T0, law.eps_Tc)
+
+
+def yarn_damage(omega_N, omega_T):
+    """Eq. (16): omega = max(omega_N, omega_T), either may be absent (None)."""
+    if omega_N is None:
+        return omega_T
+    if omega_T is None:
+        return omega_N
+    return ufl.max_value(omega_N, omega_T)

@@ -1,0 +1,115 @@
+"""Drive one material point along a strain path, as MFront's MTest does.
+
+The stress, damage and history come from fem.Expressions of exactly the UFL the
+finite-element forms assemble (:class:`~fenics_triad.constitutive.TriadComposite`),
+evaluated on a one-cell mesh whose inputs are Constants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from dolfinx import fem
+from dolfinx import mesh as dmesh
+
+from . import compat
+from .constitutive import Effects, TriadComposite
+from .knit import Triads
+
+__all__ = ["PointResult", "PointModel", "evaluate"]
+
+
+@dataclasses.dataclass
+class PointResult:
+    """States along a strain path: stress (N,3,3), damage, and the final history."""
+
+    stress: np.ndarray
+    omega_matrix: np.ndarray
+    omega_yarn: np.ndarray
+    history: np.ndarray
+    kappa: np.ndarray
+
+
+class PointModel:
+    """Compiled Expressions of a model at one point (build once, evaluate often)."""
+
+    def __init__(self, model: TriadComposite):
+        self.model = model
+        self.mesh = dmesh.create_unit_square(MPI.COMM_SELF, 1, 1)
+        self.H = fem.Constant(self.mesh, np.zeros((3, 3), dtype=compat.ScalarType))
+        nh = model.n_history
+        self.kappa_old = fem.Constant(self.mesh, np.zeros(max(nh, 1), dtype=compat.ScalarType))
+        H = self.H
+        if nh:
+            kappa = model.history_update(H, self.kappa_old)
+            omega_m, omega_mu = model.damage(kappa)
+        else:
+            kappa, omega_m, omega_mu = None, None, [None] * len(model.triads)
+        T = model.stress(H, (omega_m, omega_mu))
+        K = len(model.triads)
+        packed = [T[i, j] for i in range(3) for j in range(3)]
+        packed += [omega_m if omega_m is not None else 0.0]
+        packed += [o if o is not None else 0.0 for o in omega_mu]
+        packed += [kappa[i] for i in range(nh)]
+        self._sizes = (9, 1, K, nh)
+        self.expr = compat.expression(ufl.as_vector(packed), np.array([[1 / 3, 1 / 3]]))
+
+    def __call__(self, H: np.ndarray, kappa_old: np.ndarray) -> np.ndarray:
+        self.H.value[:] = H
+        if kappa_old.size:
+            self.kappa_old.value[:] = kappa_old
+        return compat.eval_expression(self.expr, self.mesh, [0])[0]
+
+
+_CACHE: dict = {}
+
+
+def _key(params, triads: Triads, effects: Effects, plane: bool):
+    return (params, triads.n.tobytes(), triads.weights.tobytes(), triads.geometric.tobytes(),
+            effects, plane)
+
+
+def evaluate(strain, triads=None, params=None, history=None, effects: Effects = Effects(),
+             plane: bool | None = None) -> PointResult:
+    """Follow a strain path with irreversibility.
+
+    Args:
+        strain: (N, 3, 3) symmetric tensorial strains in the model's strain measure.
+        triads: the knit's triads (None: the paper's plain jersey).
+        params: Table I as an object, mapping or TOML path (None: the paper's).
+        history: the ``history`` of a previous call, to continue its path.
+        effects: mechanisms on.
+        plane: use the plane-stress (block-diagonal) principal strain of the 2D forms;
+            None: when every strain has H_13 = H_23 = 0.
+
+    Returns:
+        :class:`PointResult` with stress (N,3,3), omega_matrix (N,), omega_yarn (N,K),
+        kappa (N, n_history) and the final history.
+    """
+    eps = np.asarray(strain, dtype=float).reshape(-1, 3, 3)
+    if not np.allclose(eps, eps.transpose(0, 2, 1)):
+        raise ValueError("material_point.evaluate: strain tensors must be symmetric")
+    if plane is None:
+        plane = bool(np.all(eps[:, [0, 1], [2, 2]] == 0.0))
+    model = TriadComposite(params, triads, effects, plane)
+    key = _key(model.params, model.triads, effects, plane)
+    if key not in _CACHE:
+        _CACHE[key] = PointModel(model)
+    pm = _CACHE[key]
+    nh = model.n_history
+    kappa = np.zeros(nh) if history is None else np.asarray(history, dtype=float).copy()
+    if kappa.shape != (nh,):
+        raise ValueError(f"material_point.evaluate: history must have shape ({nh},)")
+    N, K = len(eps), len(model.triads)
+    out = np.empty((N, 9 + 1 + K + nh))
+    for i in range(N):
+        out[i] = pm(eps[i], kappa)
+        kappa = out[i, 10 + K:].copy()
+    return PointResult(
+        stress=out[:, :9].reshape(N, 3, 3), omega_matrix=out[:, 9],
+        omega_yarn=out[:, 10:10 + K], history=kappa, kappa=out[:, 10 + K:],
+    )
