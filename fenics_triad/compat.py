@@ -79,17 +79,14 @@ def mixed_space(msh, degree: int, e33_degree: int):
 
 
 def quadrature_space(msh, degree: int, size: int):
-    """Quadrature space with ``size`` values per point (the default scheme)."""
+    """Quadrature space with ``size`` values per point (default scheme), always vector-valued."""
     if _NEW:
         el = basix.ufl.quadrature_element(
-            msh.basix_cell(), value_shape=(size,) if size > 1 else (), scheme="default",
-            degree=degree,
+            msh.basix_cell(), value_shape=(size,), scheme="default", degree=degree
         )
-    elif size > 1:
+    else:
         el = ufl.VectorElement("Quadrature", msh.ufl_cell(), degree, dim=size,
                                quad_scheme="default")
-    else:
-        el = ufl.FiniteElement("Quadrature", msh.ufl_cell(), degree, quad_scheme="default")
     return _space(msh, el)
 
 
@@ -145,7 +142,8 @@ def cell_size(msh, cells) -> np.ndarray:
         return msh.h(tdim, cells)
     from dolfinx import cpp
 
-    return cpp.mesh.h(msh, tdim, cells)
+    # Debian's 0.5.2 wraps the C++ mesh in a plain Python class (attribute _mesh)
+    return cpp.mesh.h(getattr(msh, "_mesh", msh), tdim, cells)
 
 
 def model_to_mesh(model, comm, rank: int, gdim: int):

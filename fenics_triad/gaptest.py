@@ -1,0 +1,288 @@
+"""The tensile gap test: a centre-notched sheet opened in y, dead-load sigma_xx on its sides.
+
+Load sequence (design.md section 2): sigma_xx is ramped with the grips held, then held
+constant while the top grip moves in y. The opening phase is driven by the crack
+opening at the notch (indirect displacement control), so the grip displacement may
+snap back; damage is integrated by IMPL-EX with its error controlling the step.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from dolfinx import fem
+
+from . import compat
+from .constitutive import Effects, TriadComposite
+from .errors import InputError, SolverStopped
+from .knit import plain_jersey
+from .mesh import BOTTOM, LEFT, RIGHT, TOP, gap_test_mesh
+from .output import ResultWriter, prepare_directory
+from .parameters import load_parameters
+from .problem import TriadProblem, crack_band_ratio
+from .solver import BorderedNewton
+
+__all__ = ["GapTest", "run_scene"]
+
+log = logging.getLogger(__name__)
+
+
+def effects_of(scene) -> Effects:
+    m = scene["model"]
+    return Effects(m["matrix_damage"], m["yarn_axial_damage"], m["yarn_transverse_damage"],
+                   m["geometric_stage"])
+
+
+class GapTest:
+    """Mesh, model, problem and solver of one gap-test scene."""
+
+    def __init__(self, scene: dict, comm=MPI.COMM_WORLD, msh=None, facets=None):
+        self.scene, self.comm = scene, comm
+        g, m = scene["geometry"], scene["model"]
+        if m["dimension"] != 2:
+            raise InputError("model.dimension", "the gap test is 2D plane stress (3D: todo)",
+                             scene.get("source"))
+        params = scene.get("parameters") or (m["parameters"] or None)
+        try:
+            self.params = load_parameters(params)
+        except InputError as e:
+            raise InputError(f"parameters.{e.key}" if params is not None and
+                             not isinstance(params, str) else e.key, e.expected,
+                             e.source or scene.get("source")) from None
+        if msh is None:
+            msh, facets = gap_test_mesh(scene, comm)
+        self.mesh, self.facets = msh, facets
+        self.h_ref = m["h_ref"] or g["stitch_width"]
+        triads = plain_jersey(g["stitch_width"], g["stitch_height"])
+        self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True)
+        ratio = None
+        if m["crack_band"] and self.model.effects.any_damage:
+            band = _band_cells(msh, scene["mesh"]["band_height"])
+            ratio, h_band = crack_band_ratio(msh, self.h_ref, band)
+            if h_band > self.h_ref * (1 + 1e-9):
+                raise InputError("mesh.band_size",
+                                 f"cells in the crack band reach h = {h_band:.3g} m > "
+                                 f"h_ref = {self.h_ref:.3g} m (snap-back inside an element); "
+                                 "refine the band", scene.get("source"))
+        self.sigma_scale = fem.Constant(msh, compat.ScalarType(0.0))
+        sxx = scene["loading"]["sigma_xx"]
+        ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
+        ex = ufl.as_vector([1.0, 0.0])
+
+        def external(v):  # dead load sigma_xx per unit reference length (per thickness)
+            return self.sigma_scale * sxx * (ufl.dot(v, ex) * ds(RIGHT) - ufl.dot(v, ex) * ds(LEFT))
+
+        sol = scene["solver"]
+        t0 = time.perf_counter()
+        self.problem = TriadProblem(msh, self.model, m["strain"], m["degree"],
+                                    m["quadrature_degree"], sol["scheme"], ratio,
+                                    sol["tangent_damage_cap"], external if sxx else None)
+        self.jit_s = time.perf_counter() - t0
+        bcs, grip = self._boundary_conditions()
+        self.solver = BorderedNewton(self.problem, bcs, grip, self._opening_vector(),
+                                     sol["rtol"], sol["atol"], sol["max_iterations"])
+        self.n_dofs = self.problem.W.dofmap.index_map.size_global * \
+            self.problem.W.dofmap.index_map_bs
+
+    def _boundary_conditions(self):
+        W, f = self.problem.W, self.facets
+        Wu = W.sub(0)
+        bcs, zero = [], compat.ScalarType(0.0)
+        bottom, top = f.find(BOTTOM), f.find(TOP)
+        for comp in (0, 1):
+            if comp == 0 and self.scene["loading"]["grip_x"] == "sliding":
+                continue
+            for facets in (bottom, top):
+                dofs = fem.locate_dofs_topological(Wu.sub(comp), 1, facets)
+                bcs.append(fem.dirichletbc(zero, dofs, Wu.sub(comp)))
+        if self.scene["loading"]["grip_x"] == "sliding":  # fix rigid motion in x at one point
+            L = self.scene["geometry"]["height"] / 2
+            V0, _ = Wu.sub(0).collapse()
+            dofs = fem.locate_dofs_geometrical(
+                (Wu.sub(0), V0), lambda x: np.isclose(x[0], 0.0) & np.isclose(x[1], -L))
+            bcs.append(fem.dirichletbc(zero, dofs[0], Wu.sub(0)))
+        grip = fem.locate_dofs_topological(Wu.sub(1), 1, top)
+        return bcs, grip
+
+    def _opening_vector(self):
+        """c with c . w = u_y(0, +w_n/2) - u_y(0, -w_n/2), the opening at the notch centre."""
+        Wu = self.problem.W.sub(0)
+        Vy, _ = Wu.sub(1).collapse()
+        hw = self.scene["geometry"]["notch_width"] / 2
+        c = compat.petsc_vec(self.problem.g).duplicate()
+        c.set(0.0)
+        n_owned = self.problem.W.dofmap.index_map.size_local * self.problem.W.dofmap.index_map_bs
+        found = 0
+        for sign in (1.0, -1.0):
+            dofs = fem.locate_dofs_geometrical(
+                (Wu.sub(1), Vy),
+                lambda x, s=sign: np.isclose(x[0], 0.0, atol=1e-9) & np.isclose(
+                    x[1], s * hw, atol=1e-9))[0]
+            owned = dofs[dofs < n_owned]
+            c.array[owned] = sign
+            found += self.comm.allreduce(len(owned))
+        if found != 2:
+            raise InputError("mesh", "no mesh nodes at the notch centre (0, +-notch_width/2) "
+                             "for the crack-opening gauge", self.scene.get("source"))
+        return c
+
+
+def _band_cells(msh, band_height):
+    from dolfinx import mesh as dmesh
+
+    tdim = msh.topology.dim
+    return dmesh.locate_entities(msh, tdim, lambda x: np.abs(x[1]) <= band_height / 2 + 1e-12)
+
+
+def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
+    """Run the gap test of a scene into out_dir; return the summary (raises SolverStopped)."""
+    wall0 = time.perf_counter()
+    out = prepare_directory(out_dir, comm)
+    gt = GapTest(scene, comm)
+    p, s = gt.problem, gt.solver
+    sol, load = scene["solver"], scene["loading"]
+    H0 = scene["geometry"]["thickness"]
+    C0 = scene["geometry"]["notch_length"]
+    writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"])
+    state = dict(step=0, work=0.0, P_max=0.0, P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
+                 P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None)
+    rows = []
+
+    def commit(phase, res, err, cuts):
+        p.advance()
+        state["step"] += 1
+        P = s.reaction() * H0
+        dlam = s.lam - state["lam_prev"]
+        state["work"] += 0.5 * (P + state["P_prev"]) * dlam
+        dmg = p.damage_values(p.kappa_old.x.array) if p.has_history else np.zeros((1, 2))
+        K = len(gt.model.triads)
+        dmg = dmg.reshape(-1, 1 + K)
+        om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
+        oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
+        row = dict(step=state["step"], phase=phase, displacement_m=s.lam, force_N=P,
+                   crack_opening_m=s.opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
+                   * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
+                   max_omega_matrix=om, max_omega_yarn=oy, work_J=state["work"] * H0,
+                   implex_error=err, wall_s=time.perf_counter() - wall0)
+        rows.append(row)
+        writer.row(row)
+        n = state["step"]
+        stage = False
+        if om > 0 and state["first_matrix"] is None:
+            state["first_matrix"], stage = n, True
+        if oy >= 0.99 and state["first_rupture"] is None:
+            state["first_rupture"], stage = n, True
+        if state["P_d"] is None and om > 0 and P < state["P_prev"] and phase == "opening":
+            state["P_d"] = state["P_prev"]
+        if P > state["P_max"]:
+            state["P_max"], state["step_Pmax"] = P, n
+        if stage or n % writer.every == 0:
+            writer.fields(float(n))
+        state["P_prev"], state["lam_prev"] = P, s.lam
+        state["n_newton"] += res.iterations
+        if progress:
+            progress(row)
+        return P
+
+    def summary(completed, reason):
+        return dict(P_max_N=state["P_max"], P_d_N=state["P_d"],
+                    G_f_J_m2=state["work"] * H0 / (C0 * H0), W_J=state["work"] * H0,
+                    sigma_xx_Pa=load["sigma_xx"], completed=completed, stop_reason=reason,
+                    n_steps=state["step"], n_newton=state["n_newton"], n_dofs=gt.n_dofs,
+                    wall_s=time.perf_counter() - wall0, jit_s=gt.jit_s,
+                    n_factorisations=s.n_factorisations, step_P_max=state["step_Pmax"],
+                    step_first_matrix_damage=state["first_matrix"],
+                    step_first_yarn_rupture=state["first_rupture"], h_ref_m=gt.h_ref,
+                    scheme=sol["scheme"], control=sol["control"],
+                    strain=scene["model"]["strain"])
+
+    completed, reason = False, ""
+    try:
+        # phase 1: sigma_xx ramp, grips held
+        if load["sigma_xx"]:
+            n = load["ramp_steps"]
+            for i in range(1, n + 1):
+                gt.sigma_scale.value = i / n
+                p.extrapolate(0.0)
+                res = s.solve(0.0, "grip")
+                if not res.converged:
+                    raise SolverStopped(f"side load: the specimen cannot carry sigma_xx = "
+                                        f"{load['sigma_xx']:.4g} Pa with the grips held "
+                                        f"({res.reason} at {100 * i / n:.0f}% of the ramp)")
+                p.update()
+                commit("ramp", res, 0.0, 0)
+        reason = _opening_phase(gt, scene, commit, state)
+        completed = reason == "separation"
+    except SolverStopped as e:
+        reason = str(e)
+    except KeyboardInterrupt:
+        reason = "interrupted"
+    finally:
+        if rows:
+            writer.fields(float(state["step"]))
+        result = summary(completed, reason)
+        writer.summary(result)
+        writer.close()
+        s.destroy()
+    return result
+
+
+def _opening_phase(gt: GapTest, scene, commit, state) -> str:
+    p, s = gt.problem, gt.solver
+    sol, load = scene["solver"], scene["loading"]
+    mode = "opening" if sol["control"] == "crack_opening" else "grip"
+    tau = s.opening() if mode == "opening" else s.lam
+    dtau, dtau_prev = sol["initial_step"], None
+    tol = sol["damage_tolerance"]
+    H0 = scene["geometry"]["thickness"]
+    for _ in range(sol["max_steps"]):
+        w0 = p.w.x.array.copy()
+        lam0 = s.lam
+        cuts, err_cut = 0, math.inf
+        while True:
+            p.extrapolate(0.0 if dtau_prev is None else dtau / dtau_prev)
+            res = s.solve(tau + dtau, mode)
+            err = 0.0
+            if res.converged:
+                p.update()
+                err = p.implex_error()
+                # accept when within tolerance, or when halving the step no longer reduces
+                # the error (an unstable jump that no step resolves; the curve shows it)
+                if err <= 2 * tol or err > 0.75 * err_cut or dtau * 0.5 < sol["min_step"]:
+                    break
+                err_cut = err
+                res.reason = f"IMPL-EX error {err:.3g}"
+            p.w.x.array[:] = w0
+            s.lam = lam0
+            cuts += 1
+            dtau *= 0.5 if res.converged else 0.25
+            log.debug("step cut (%s), step %.3g", res.reason, dtau)
+            if dtau < sol["min_step"]:
+                raise SolverStopped(f"step below solver.min_step at opening {tau:.4g} m "
+                                    f"({res.reason})")
+        tau += dtau
+        P = commit("opening", res, err, cuts)
+        dtau_prev = dtau
+        grow = 2.0 if err == 0 else min(2.0, max(0.5, 0.9 * tol / err))
+        dtau = min(sol["max_step"], dtau * grow)
+        if state["P_max"] > 0 and state["step_Pmax"] < state["step"] and \
+                P < sol["stop_force_fraction"] * state["P_max"] and \
+                state["first_rupture"] is not None:
+            return "separation"
+        if abs(s.lam) > load["max_grip_travel"]:
+            raise SolverStopped(f"grip travel {s.lam:.4g} m > loading.max_grip_travel "
+                                f"before separation (force {P:.4g} N)")
+    raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")
+
+
+def cost(summary: dict) -> str:
+    return (f"{summary['n_steps']} steps, {summary['n_newton']} Newton iterations, "
+            f"{summary['wall_s']:.1f} s")
+
+

@@ -1,0 +1,126 @@
+"""Results on disk: curve.csv (one row per converged step), summary.json, fields.xdmf.
+
+Written on rank 0 (XDMF collectively), flushed after every step so that a stopped run
+keeps every converged step.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from dolfinx import fem
+from dolfinx.io import XDMFFile
+
+from . import compat
+from .errors import InputError
+
+__all__ = ["CURVE_COLUMNS", "ResultWriter", "prepare_directory"]
+
+CURVE_COLUMNS = [
+    "step", "phase", "displacement_m", "force_N", "crack_opening_m", "sigma_xx_Pa",
+    "newton_iterations", "cuts", "max_omega_matrix", "max_omega_yarn", "work_J",
+    "implex_error", "wall_s",
+]
+
+
+def prepare_directory(path, comm) -> Path:
+    """Create the output directory (rank 0) or raise InputError naming it."""
+    path = Path(path)
+    err = None
+    if comm.rank == 0:
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            probe = path / ".write-test"
+            probe.write_text("")
+            probe.unlink()
+            for stale in ("curve.csv", "summary.json", "fields.xdmf", "fields.h5"):
+                (path / stale).unlink(missing_ok=True)
+        except OSError as e:
+            err = e.strerror or str(e)
+    err = comm.bcast(err, root=0)
+    if err:
+        raise InputError("output.directory", f"cannot write there ({err})", str(path))
+    return path
+
+
+class ResultWriter:
+    """Writes the curve, the summary and the fields of one run."""
+
+    def __init__(self, directory, problem, fields: bool = True, every: int = 10):
+        self.dir = Path(directory)
+        self.p, self.comm = problem, problem.mesh.comm
+        self.every = every
+        self._csv = None
+        if self.comm.rank == 0:
+            self._fh = open(self.dir / "curve.csv", "w", newline="")
+            self._csv = csv.writer(self._fh)
+            self._csv.writerow(CURVE_COLUMNS)
+            self._fh.flush()
+        self.xdmf = None
+        if fields:
+            msh = problem.mesh
+            self.xdmf = XDMFFile(msh.comm, str(self.dir / "fields.xdmf"), "w")
+            self.xdmf.write_mesh(msh)
+            V0 = compat.scalar_space(msh, "DG", 0)
+            self._dg0 = [fem.Function(V0, name=n) for n in problem.OUTPUT_NAMES]
+            self._dg0_dofs = compat.cell_dofs(V0)[:, 0]
+            if problem.plane:
+                self._u_map = problem.W.sub(0).collapse()
+                self._u = fem.Function(self._u_map[0], name="displacement_m")
+            else:
+                self._u = fem.Function(problem.W, name="displacement_m")
+        self.last_written = None
+
+    def row(self, values: dict) -> None:
+        if self._csv is not None:
+            self._csv.writerow([_fmt(values.get(c, "")) for c in CURVE_COLUMNS])
+            self._fh.flush()
+
+    def fields(self, time: float) -> None:
+        """Write displacement and DG0 cell averages at ``time`` (the step number)."""
+        if self.xdmf is None or self.last_written == time:
+            return
+        avg = self.p.cell_averages()
+        for k, f in enumerate(self._dg0):
+            f.x.array[self._dg0_dofs] = avg[:, k]
+        if self.p.plane:
+            self._u.x.array[:] = self.p.w.x.array[self._u_map[1]]
+        else:
+            self._u.x.array[:] = self.p.w.x.array
+        self.xdmf.write_function(self._u, time)
+        for f in self._dg0:
+            self.xdmf.write_function(f, time)
+        self.last_written = time
+
+    def summary(self, data: dict) -> None:
+        if self.comm.rank == 0:
+            clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                     for k, v in data.items()}
+            tmp = self.dir / "summary.json.tmp"
+            tmp.write_text(json.dumps(clean, indent=2, default=_json_default) + "\n")
+            tmp.replace(self.dir / "summary.json")
+
+    def close(self) -> None:
+        if self.comm.rank == 0 and self._csv is not None:
+            self._fh.close()
+            self._csv = None
+        if self.xdmf is not None:
+            self.xdmf.close()
+            self.xdmf = None
+
+
+def _fmt(v):
+    if isinstance(v, float | np.floating):
+        return f"{float(v):.10g}"
+    return v
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(type(o))

@@ -1,0 +1,203 @@
+"""The finite-element problem: unknowns, forms, history, crack band.
+
+:class:`TriadProblem` owns the residual and Jacobian forms, the history (maxima of the
+driving strains) in Quadrature functions, and the Expressions that read them.
+:meth:`update` evaluates the implicit history of the current state (inside a step);
+:meth:`advance` commits it after the step has converged (dolfinx_materials' split).
+
+Schemes: "implicit" writes kappa = max_value(kappa_old, drive(H(u))) into the residual
+(consistent tangent, singular at the steep drops, design.md section 3); "implex"
+(Oliver, Huespe, Cante 2008) uses kappa extrapolated from the last two converged steps,
+fixed within the step, so the tangent is the damaged secant, regular where damage < 1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from dolfinx import fem
+
+from . import compat
+from .constitutive import TriadComposite
+from .kinematics import deformation_gradient, strain
+
+__all__ = ["TriadProblem", "crack_band_ratio"]
+
+
+def crack_band_ratio(msh, h_ref: float, band_cells=None):
+    """DG0 field r = min(h / h_ref, 1) with h the cell size (longest edge).
+
+    Returns (r, h_max_band): the field and the largest h among ``band_cells``.
+    """
+    V0 = compat.scalar_space(msh, "DG", 0)
+    r = fem.Function(V0, name="crack_band_ratio")
+    n = compat.num_local_cells(msh)
+    h = compat.cell_size(msh, np.arange(n, dtype=np.int32))
+    r.x.array[compat.cell_dofs(V0)[:, 0]] = np.minimum(h / h_ref, 1.0)
+    hb = h[band_cells] if band_cells is not None else h
+    h_band = msh.comm.allreduce(float(hb.max()) if hb.size else 0.0, op=MPI.MAX)
+    return r, h_band
+
+
+class TriadProblem:
+    """Quasi-static equilibrium of the triad composite.
+
+    Args:
+        msh: 2D (plane stress, unknowns u and e33) or 3D mesh.
+        model: the constitutive model.
+        measure: strain measure, "small", "green" or "hencky".
+        degree: Lagrange degree of u (e33 is DG of degree - 1).
+        quadrature_degree: the dx rule; history lives at its points.
+        scheme: "implex" or "implicit".
+        band_ratio: crack-band ratio r (DG0 Function) or None (r = 1).
+        tangent_cap: damage is capped at this value in the Jacobian only.
+        external: callable v -> linear form of the external load (dead load).
+    """
+
+    def __init__(self, msh, model: TriadComposite, measure="hencky", degree=1,
+                 quadrature_degree=1, scheme="implex", band_ratio=None,
+                 tangent_cap=0.999999, external=None):
+        if scheme not in ("implex", "implicit"):
+            raise ValueError(f"scheme: expected 'implex' or 'implicit', got {scheme!r}")
+        self.mesh, self.model, self.scheme, self.measure = msh, model, scheme, measure
+        self.plane = msh.geometry.dim == 2
+        if self.plane != model.plane:
+            raise ValueError("model.plane must match the mesh dimension")
+        self.W = (compat.mixed_space(msh, degree, degree - 1) if self.plane
+                  else compat.vector_space(msh, degree))
+        self.w = fem.Function(self.W, name="state")
+        self.g = fem.Function(self.W, name="grip_lifting")
+        if self.plane:
+            u, e33 = ufl.split(self.w)
+            v = ufl.split(ufl.TestFunction(self.W))[0]
+        else:
+            u, e33, v = self.w, None, ufl.TestFunction(self.W)
+        md = {"quadrature_degree": quadrature_degree, "quadrature_scheme": "default"}
+        self.dx = ufl.Measure("dx", domain=msh, metadata=md)
+        self.q_points = compat.quadrature_points(msh, quadrature_degree)
+        self._q_weights = _quadrature_weights(msh, quadrature_degree)
+        self.F = ufl.variable(deformation_gradient(u, e33, measure))
+        self.H = strain(self.F, measure, self.plane)
+        r = 1.0 if band_ratio is None else band_ratio
+        self.band_ratio = band_ratio
+
+        nh = model.n_history
+        K = len(model.triads)
+        if nh:
+            Q = compat.quadrature_space(msh, quadrature_degree, nh)
+            self.kappa_old = fem.Function(Q, name="kappa_old")
+            self.kappa_prev = fem.Function(Q, name="kappa_prev")
+            self.kappa_trial = fem.Function(Q, name="kappa_trial")
+            self._kappa_eval = fem.Function(Q)
+            self._q_index = (compat.cell_dofs(Q)[:, :, None] * nh + np.arange(nh)).reshape(
+                compat.cell_dofs(Q).shape[0], -1)
+            self.kappa_new = np.zeros_like(self.kappa_old.x.array)
+            kappa_impl = model.history_update(self.H, self.kappa_old)
+            kappa = kappa_impl if scheme == "implicit" else self.kappa_trial
+            dmg = model.damage(kappa, r)
+            cap = tangent_cap
+            dmg_t = (None if dmg[0] is None else ufl.min_value(dmg[0], cap),
+                     [None if o is None else ufl.min_value(o, cap) for o in dmg[1]])
+            self._kappa_expr = compat.expression(kappa_impl, self.q_points)
+            om, omu = model.damage(self._kappa_eval, r)
+            self._damage_expr = compat.expression(
+                ufl.as_vector([om if om is not None else 0.0]
+                              + [o if o is not None else 0.0 for o in omu]), self.q_points)
+        else:
+            dmg = dmg_t = (None, [None] * K)
+        self.damage = dmg
+        self.T = model.stress(self.H, dmg)
+        dw = ufl.TestFunction(self.W)
+        dH = ufl.derivative(self.H, self.w, dw)
+        self.R_internal = ufl.inner(self.T, dH) * self.dx
+        R = self.R_internal
+        R_t = ufl.inner(model.stress(self.H, dmg_t), dH) * self.dx
+        if external is not None:
+            R, R_t = R - external(v), R_t - external(v)
+        J = ufl.derivative(R_t, self.w, ufl.TrialFunction(self.W))
+        self.residual = compat.form(R)
+        self.jacobian = compat.form(J)
+        self.jacobian_lifting = compat.form(ufl.action(J, self.g))
+        self._output_expr = self._build_output_expr()
+
+    # -- history ---------------------------------------------------------------------
+    @property
+    def has_history(self) -> bool:
+        return self.model.n_history > 0
+
+    def _cells(self):
+        return np.arange(compat.num_local_cells(self.mesh), dtype=np.int32)
+
+    def _eval(self, expr) -> np.ndarray:
+        return compat.eval_expression(expr, self.mesh, self._cells())
+
+    def extrapolate(self, ratio: float) -> None:
+        """IMPL-EX predictor: kappa_trial = kappa_n + ratio (kappa_n - kappa_n-1)."""
+        if self.has_history:
+            old, prev = self.kappa_old.x.array, self.kappa_prev.x.array
+            self.kappa_trial.x.array[:] = old + ratio * np.maximum(old - prev, 0.0)
+
+    def update(self) -> None:
+        """Evaluate the implicit history of the current state into ``kappa_new``."""
+        if self.has_history:
+            vals = self._eval(self._kappa_expr)
+            self.kappa_new[self._q_index.ravel()] = vals.ravel()
+
+    def damage_values(self, kappa: np.ndarray) -> np.ndarray:
+        """Damage (omega_m, omega_mu...) at every local quadrature point for a history array."""
+        self._kappa_eval.x.array[:] = kappa
+        return self._eval(self._damage_expr)
+
+    def implex_error(self) -> float:
+        """Largest |omega(kappa_implicit) - omega(kappa_extrapolated)| over all points."""
+        if not self.has_history or self.scheme != "implex":
+            return 0.0
+        d = np.abs(self.damage_values(self.kappa_new) - self.damage_values(
+            self.kappa_trial.x.array))
+        return self.mesh.comm.allreduce(float(d.max()) if d.size else 0.0, op=MPI.MAX)
+
+    def advance(self) -> None:
+        """Commit the converged step: kappa_n-1 <- kappa_n <- kappa_new."""
+        if self.has_history:
+            self.kappa_prev.x.array[:] = self.kappa_old.x.array
+            self.kappa_old.x.array[:] = self.kappa_new
+            self.kappa_trial.x.array[:] = self.kappa_new
+
+    # -- output ----------------------------------------------------------------------
+    def cauchy_stress(self):
+        """Cauchy stress sigma = P F^T / det F with P = T : dH/dF (small strain: T)."""
+        if self.measure == "small":
+            return self.T
+        dHdF = ufl.diff(self.H, self.F)
+        i, j, k, l = ufl.indices(4)
+        P = ufl.as_tensor(self.T[i, j] * dHdF[i, j, k, l], (k, l))
+        return P * self.F.T / ufl.det(self.F)
+
+    def _build_output_expr(self):
+        m = self.model
+        if self.has_history:
+            om, omu = m.damage(self.kappa_old, 1.0 if self.band_ratio is None
+                               else self.band_ratio)
+        else:
+            om, omu = None, [None] * len(m.triads)
+        s = self.cauchy_stress()
+        vals = [om if om is not None else 0.0, m.max_yarn_damage(omu), m.mean_yarn_damage(omu),
+                s[0, 0], s[1, 1]]
+        return compat.expression(ufl.as_vector(vals), self.q_points)
+
+    OUTPUT_NAMES = ("omega_matrix", "omega_yarn_max", "omega_yarn_mean", "sigma_xx_Pa",
+                    "sigma_yy_Pa")
+
+    def cell_averages(self) -> np.ndarray:
+        """Cell averages (L2 projection on DG0) of OUTPUT_NAMES: (local cells, 5)."""
+        v = self._eval(self._output_expr).reshape(-1, len(self._q_weights), 5)
+        return np.einsum("cpk,p->ck", v, self._q_weights / self._q_weights.sum())
+
+
+def _quadrature_weights(msh, degree):
+    import basix
+
+    cell = basix.cell.string_to_type(msh.topology.cell_name())
+    return np.asarray(basix.make_quadrature(cell, degree)[1])

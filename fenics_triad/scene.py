@@ -1,0 +1,209 @@
+"""Scene files: the gap test (or a strip) as TOML data, SI units, validated.
+
+Every key has a default (``DEFAULTS``); those the paper's text does not give are
+listed in ``ASSUMED``. A scene is data only: nothing in it is evaluated.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+
+__all__ = ["ASSUMED", "DEFAULTS", "apply_override", "load_scene", "validate_scene"]
+
+DEFAULTS: dict[str, dict[str, Any]] = {
+    "geometry": {
+        "width": 0.05,  # m, specimen width (x)
+        "height": 0.05,  # m, gauge height between the grips (y)
+        "thickness": 1.5e-3,  # m, H0
+        "notch_length": 0.016,  # m, C0 = four stitch widths
+        "notch_width": 0.5e-3,  # m, slot cut by the blade
+        "stitch_width": 4.0e-3,  # m, wale spacing (RVE width)
+        "stitch_height": 2.865e-3,  # m, course spacing
+        "clip_extent": 1.0,  # fraction of each side under the clips
+    },
+    "mesh": {
+        "file": "",  # a user mesh (.msh with the same physical groups); "" = generate
+        "far_size": 4.0e-3,  # m
+        "band_size": 1.0e-3,  # m, element size in the crack band
+        "band_height": 8.0e-3,  # m, height of the refined band around y = 0
+    },
+    "loading": {
+        "sigma_xx": 0.0,  # Pa, crack-parallel dead-load stress on the clip edges
+        "ramp_steps": 4,  # load steps of the sigma_xx ramp (grips held)
+        "grip_x": "clamped",  # "clamped" or "sliding": the grips' x constraint
+        "max_grip_travel": 0.04,  # m, stop if separation is not reached before
+    },
+    "model": {
+        "parameters": "",  # TOML parameter file; "" = Table I (or the [parameters] table)
+        "strain": "hencky",  # small | green | hencky
+        "dimension": 2,  # 2 = plane stress, 3 = solid (extruded thickness)
+        "degree": 1,  # Lagrange degree
+        "quadrature_degree": 1,
+        "matrix_damage": True,
+        "yarn_axial_damage": True,
+        "yarn_transverse_damage": True,
+        "geometric_stage": True,
+        "crack_band": True,
+        "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
+    },
+    "solver": {
+        "scheme": "implex",  # implex | implicit
+        "control": "crack_opening",  # crack_opening | grip
+        "initial_step": 2.0e-5,  # m of the control variable
+        "min_step": 1.0e-9,
+        "max_step": 2.0e-4,
+        "damage_tolerance": 0.1,  # IMPL-EX: target max |omega_implicit - omega_extrapolated|
+        "rtol": 1.0e-8,
+        "atol": 1.0e-10,
+        "max_iterations": 25,
+        "max_steps": 3000,
+        "tangent_damage_cap": 0.999999,  # tangent only: keeps fully damaged cells regular
+        "stop_force_fraction": 0.01,
+    },
+    "output": {
+        "directory": "results",
+        "fields": True,
+        "fields_every": 10,
+    },
+}
+
+ASSUMED = {
+    "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_width",
+    "geometry.stitch_width", "geometry.stitch_height", "geometry.clip_extent",
+    "loading.grip_x", "model.h_ref", "mesh.far_size", "mesh.band_size", "mesh.band_height",
+}
+
+_CHOICES = {
+    "loading.grip_x": ("clamped", "sliding"),
+    "model.strain": ("small", "green", "hencky"),
+    "solver.scheme": ("implex", "implicit"),
+    "solver.control": ("crack_opening", "grip"),
+}
+_POSITIVE = {
+    "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_length",
+    "geometry.notch_width", "geometry.stitch_width", "geometry.stitch_height",
+    "mesh.far_size", "mesh.band_size", "mesh.band_height", "loading.max_grip_travel",
+    "solver.initial_step", "solver.min_step", "solver.max_step", "solver.damage_tolerance",
+    "solver.rtol", "solver.atol",
+}
+
+
+def _type_ok(default, value) -> bool:
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if isinstance(default, float):
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    return isinstance(value, type(default))
+
+
+def validate_scene(data: dict, source: str = "scene") -> dict:
+    """Return a full scene (defaults filled in) or raise :class:`InputError`."""
+    scene = copy.deepcopy(DEFAULTS)
+    for section, table in data.items():
+        if section == "parameters":
+            if not isinstance(table, dict):
+                raise InputError("parameters", "expected a table", source)
+            scene["parameters"] = table
+            continue
+        if section not in DEFAULTS:
+            raise InputError(section, f"unknown section; expected one of "
+                             f"{sorted([*DEFAULTS, 'parameters'])}", source)
+        if not isinstance(table, dict):
+            raise InputError(section, "expected a table", source)
+        for key, value in table.items():
+            name = f"{section}.{key}"
+            if key not in DEFAULTS[section]:
+                raise InputError(name, f"unknown key; expected one of "
+                                 f"{sorted(DEFAULTS[section])}", source)
+            default = DEFAULTS[section][key]
+            if not _type_ok(default, value):
+                raise InputError(name, f"expected {type(default).__name__}, got {value!r}",
+                                 source)
+            scene[section][key] = float(value) if isinstance(default, float) else value
+    _check(scene, source)
+    return scene
+
+
+def _check(s: dict, source: str) -> None:
+    for name in _POSITIVE:
+        sec, key = name.split(".")
+        if not s[sec][key] > 0:
+            raise InputError(name, f"must be > 0, got {s[sec][key]}", source)
+    for name, choices in _CHOICES.items():
+        sec, key = name.split(".")
+        if s[sec][key] not in choices:
+            raise InputError(name, f"expected one of {choices}, got {s[sec][key]!r}", source)
+    g, m = s["geometry"], s["mesh"]
+    if not g["notch_length"] < g["width"] - 2 * m["band_size"]:
+        raise InputError("geometry.notch_length",
+                         f"must be shorter than the specimen width {g['width']} m "
+                         "less two band elements", source)
+    if not g["notch_width"] < m["band_height"] < g["height"]:
+        raise InputError("mesh.band_height", "need notch_width < band_height < height", source)
+    if not 0 < g["clip_extent"] <= 1:
+        raise InputError("geometry.clip_extent", "must be in (0, 1]", source)
+    if m["band_size"] > m["far_size"]:
+        raise InputError("mesh.band_size", "must not exceed mesh.far_size", source)
+    sol = s["solver"]
+    if not sol["min_step"] <= sol["initial_step"] <= sol["max_step"]:
+        raise InputError("solver.initial_step", "need min_step <= initial_step <= max_step",
+                         source)
+    if s["model"]["dimension"] not in (2, 3):
+        raise InputError("model.dimension", "expected 2 or 3", source)
+    if s["model"]["degree"] not in (1, 2):
+        raise InputError("model.degree", "expected 1 or 2", source)
+    if not 1 <= s["model"]["quadrature_degree"] <= 8:
+        raise InputError("model.quadrature_degree", "expected 1..8", source)
+    if s["loading"]["ramp_steps"] < 1 or s["solver"]["max_steps"] < 1:
+        raise InputError("loading.ramp_steps", "ramp_steps and max_steps must be >= 1", source)
+    if not 0 < s["solver"]["tangent_damage_cap"] <= 1:
+        raise InputError("solver.tangent_damage_cap", "must be in (0, 1]", source)
+    if s["output"]["fields_every"] < 1:
+        raise InputError("output.fields_every", "must be >= 1", source)
+
+
+def _parse_value(text: str):
+    """A --set value as TOML data (a number, bool or quoted string); bare words are strings."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_override(data: dict, assignment: str, source: str = "--set") -> None:
+    """Apply one ``section.key=value`` override to raw scene data (validated later)."""
+    if "=" not in assignment or "." not in assignment.split("=", 1)[0]:
+        raise InputError(assignment, "expected section.key=value", source)
+    name, text = assignment.split("=", 1)
+    sec, key = name.strip().split(".", 1)
+    data.setdefault(sec, {})
+    if not isinstance(data[sec], dict):
+        raise InputError(sec, "expected a table", source)
+    data[sec][key] = _parse_value(text.strip())
+
+
+def load_scene(path: str | Path, overrides=()) -> dict:
+    """Read, override and validate a scene file; parameter paths resolve beside it."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as e:
+        raise InputError("scene", f"cannot read file ({e.strerror})", str(path)) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise InputError("scene", f"malformed TOML ({e})", str(path)) from None
+    for a in overrides:
+        apply_override(data, a)
+    scene = validate_scene(data, str(path))
+    for sec, key in (("model", "parameters"), ("mesh", "file")):
+        if scene[sec][key]:
+            p = Path(scene[sec][key])
+            scene[sec][key] = str(p if p.is_absolute() else path.parent / p)
+    scene["source"] = str(path)
+    return scene

@@ -1,0 +1,163 @@
+"""Newton's method with a bordered system for path following (PETSc, MUMPS LU).
+
+The grip displacement lambda is an unknown beside the state w = w_0 + lambda g (g is 1
+on the moving grip's dofs). Each iteration solves two systems on one factorisation,
+d1 = -K^-1 (K g), d2 = -K^-1 R, and takes the load increment from a linear constraint:
+
+- grip control: lambda = target;
+- crack-opening control: c . w = target, with c picking the opening at the notch.
+
+A failed factorisation, a NaN/Inf or too many iterations is a failed step; the caller
+restores the last converged state and cuts the step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from dolfinx.fem import petsc as fem_petsc
+
+from . import compat
+
+__all__ = ["BorderedNewton", "NewtonResult"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass
+class NewtonResult:
+    converged: bool
+    iterations: int
+    residual: float
+    reason: str = ""
+
+
+class BorderedNewton:
+    """Newton on (w, lambda) for a :class:`~fenics_triad.problem.TriadProblem`.
+
+    Args:
+        problem: owns the forms, ``w`` and the lifting ``g``.
+        bcs: homogeneous Dirichlet conditions on every constrained dof (grips).
+        grip_dofs: local indices (in W) of the moving grip's dofs; g = 1 there.
+        constraint: PETSc vector c for crack-opening control (None: grip control only).
+    """
+
+    def __init__(self, problem, bcs, grip_dofs, constraint=None, rtol=1e-8, atol=1e-10,
+                 max_iterations=25):
+        self.p, self.bcs = problem, list(bcs)
+        self.rtol, self.atol, self.max_iterations = rtol, atol, max_iterations
+        self.lam = 0.0
+        problem.g.x.array[:] = 0.0
+        problem.g.x.array[grip_dofs] = 1.0
+        self.grip_dofs = grip_dofs
+        self.c = constraint
+        self.A = fem_petsc.create_matrix(problem.jacobian)
+        self.b = fem_petsc.create_vector(problem.residual)
+        self.bg = fem_petsc.create_vector(problem.jacobian_lifting)
+        self.d1, self.d2 = self.b.duplicate(), self.b.duplicate()
+        self.gvec = compat.petsc_vec(problem.g)
+        comm = problem.mesh.comm
+        self.ksp = PETSc.KSP().create(comm)
+        self.ksp.setOperators(self.A)
+        self.ksp.setType("preonly")
+        pc = self.ksp.getPC()
+        pc.setType("lu")
+        pc.setFactorSolverType("mumps")
+        self.ksp.setErrorIfNotConverged(True)
+        self.n_factorisations = 0
+
+    # -- assembled quantities --------------------------------------------------------
+    def _assemble_residual(self) -> None:
+        with self.b.localForm() as bl:
+            bl.set(0.0)
+        fem_petsc.assemble_vector(self.b, self.p.residual)
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+    def reaction(self) -> float:
+        """Force on the moving grip per unit thickness: the residual's action on g."""
+        self._assemble_residual()
+        return self.gvec.dot(self.b)
+
+    def opening(self) -> float:
+        """c . w (the crack opening at the notch), 0 without a constraint vector."""
+        return 0.0 if self.c is None else self.c.dot(compat.petsc_vec(self.p.w))
+
+    def _set_grip(self) -> None:
+        self.p.w.x.array[self.grip_dofs] = self.lam
+
+    # -- Newton ----------------------------------------------------------------------
+    def solve(self, target: float, mode: str = "grip") -> NewtonResult:
+        """Iterate until R = 0 and the constraint holds (mode "grip" or "opening")."""
+        w = compat.petsc_vec(self.p.w)
+        if mode == "grip":
+            self.lam = target
+            self._set_grip()
+        for it in range(self.max_iterations + 1):
+            self._assemble_residual()
+            ref = self.b.norm()
+            fem_petsc.set_bc(self.b, self.bcs)
+            rnorm = self.b.norm()
+            if not np.isfinite(rnorm) or not np.isfinite(ref):
+                return NewtonResult(False, it, rnorm, "NaN/Inf in the residual")
+            gap = 0.0 if mode == "grip" else target - self.opening()
+            scale = max(abs(target), 1e-12)
+            if rnorm <= max(self.rtol * ref, self.atol) and abs(gap) <= 1e-10 * scale:
+                return NewtonResult(True, it, rnorm)
+            if it == self.max_iterations:
+                break
+            if not self._factorise():
+                return NewtonResult(False, it, rnorm, "factorisation failed")
+            self.b.scale(-1.0)
+            if not self._backsolve(self.b, self.d2):
+                return NewtonResult(False, it, rnorm, "linear solve failed")
+            if mode == "grip":
+                w.axpy(1.0, self.d2)
+            else:
+                with self.bg.localForm() as bl:
+                    bl.set(0.0)
+                fem_petsc.assemble_vector(self.bg, self.p.jacobian_lifting)
+                self.bg.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+                fem_petsc.set_bc(self.bg, self.bcs)
+                self.bg.scale(-1.0)
+                if not self._backsolve(self.bg, self.d1):
+                    return NewtonResult(False, it, rnorm, "linear solve failed")
+                self.d1.axpy(1.0, self.gvec)  # d(w)/d(lambda)
+                denom = self.c.dot(self.d1)
+                if not np.isfinite(denom) or abs(denom) < 1e-300:
+                    return NewtonResult(False, it, rnorm, "constraint not controllable")
+                dlam = (gap - self.c.dot(self.d2)) / denom
+                w.axpy(1.0, self.d2)
+                w.axpy(dlam, self.d1)
+                self.lam += dlam
+            w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        return NewtonResult(False, self.max_iterations, rnorm, "no convergence")
+
+    def _factorise(self) -> bool:
+        self.A.zeroEntries()
+        fem_petsc.assemble_matrix(self.A, self.p.jacobian, bcs=self.bcs)
+        self.A.assemble()
+        try:
+            self.ksp.setOperators(self.A)
+            self.ksp.setUp()
+        except PETSc.Error:
+            return False
+        self.n_factorisations += 1
+        return True
+
+    def _backsolve(self, rhs, x) -> bool:
+        try:
+            self.ksp.solve(rhs, x)
+        except PETSc.Error:
+            return False
+        return bool(np.isfinite(x.norm()))
+
+    def destroy(self) -> None:
+        for obj in (self.ksp, self.A, self.b, self.bg, self.d1, self.d2):
+            obj.destroy()
+
+
