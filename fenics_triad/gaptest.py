@@ -12,10 +12,10 @@ import logging
 import math
 import time
 
-import numpy as np
-import ufl
 from mpi4py import MPI
 
+import numpy as np
+import ufl
 from dolfinx import fem
 
 from . import compat
@@ -168,7 +168,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
         row = dict(step=state["step"], phase=phase, displacement_m=s.lam, force_N=P,
                    crack_opening_m=s.opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
                    * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
-                   max_omega_matrix=om, max_omega_yarn=oy, work_J=state["work"] * H0,
+                   max_omega_matrix=om, max_omega_yarn=oy, work_J=state["work"],
                    implex_error=err, wall_s=time.perf_counter() - wall0)
         rows.append(row)
         writer.row(row)
@@ -192,7 +192,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
 
     def summary(completed, reason):
         return dict(P_max_N=state["P_max"], P_d_N=state["P_d"],
-                    G_f_J_m2=state["work"] * H0 / (C0 * H0), W_J=state["work"] * H0,
+                    G_f_J_m2=state["work"] / (C0 * H0), W_J=state["work"],
                     sigma_xx_Pa=load["sigma_xx"], completed=completed, stop_reason=reason,
                     n_steps=state["step"], n_newton=state["n_newton"], n_dofs=gt.n_dofs,
                     wall_s=time.perf_counter() - wall0, jit_s=gt.jit_s,
@@ -240,7 +240,6 @@ def _opening_phase(gt: GapTest, scene, commit, state) -> str:
     tau = s.opening() if mode == "opening" else s.lam
     dtau, dtau_prev = sol["initial_step"], None
     tol = sol["damage_tolerance"]
-    H0 = scene["geometry"]["thickness"]
     for _ in range(sol["max_steps"]):
         w0 = p.w.x.array.copy()
         lam0 = s.lam

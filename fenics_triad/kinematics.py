@@ -87,7 +87,9 @@ def strain(F, measure: str = "hencky", plane: bool = True):
 
 
 def _hencky_3d(C):
-    """ln(C)/2 for a 3 x 3 SPD tensor: ln C = f[l1] I + f[l1,l2](C - l1 I) + f[l1,l2,l3](C - l1 I)(C - l2 I).
+    """ln(C)/2 for a 3 x 3 SPD tensor by Newton interpolation on the eigenvalues.
+
+    ln C = f[l1] I + f[l1,l2] (C - l1 I) + f[l1,l2,l3] (C - l1 I)(C - l2 I).
 
     Newton's divided differences of ln on the eigenvalues (Cayley-Hamilton), each a
     conditional that falls back to its confluent limit when eigenvalues coincide, so C = I

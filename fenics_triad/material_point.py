@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-import ufl
 from mpi4py import MPI
 
+import numpy as np
+import ufl
 from dolfinx import fem
 from dolfinx import mesh as dmesh
 
@@ -113,3 +113,43 @@ def evaluate(strain, triads=None, params=None, history=None, effects: Effects = 
         stress=out[:, :9].reshape(N, 3, 3), omega_matrix=out[:, 9],
         omega_yarn=out[:, 10:10 + K], history=kappa, kappa=out[:, 10 + K:],
     )
+
+
+def uniaxial_stress_path(strains, axis: int = 0, **kwargs) -> PointResult:
+    """Uniaxial stress along ``axis``: H_aa follows ``strains``, the other normal strains
+    are solved (Newton, 2 x 2 finite-difference Jacobian) so that their stresses vanish.
+
+    Shear strains stay zero, so a path along x or y is block diagonal (plane formulas).
+    """
+    lat = [i for i in range(3) if i != axis]
+    history = kwargs.pop("history", None)
+    x = np.zeros(2)
+    rows = []
+
+    def trial(e_axial, xl, hist):
+        H = np.zeros((1, 3, 3))
+        H[0, axis, axis] = e_axial
+        H[0, lat, lat] = xl
+        return H, evaluate(H, history=hist, **kwargs)
+
+    for e in np.asarray(strains, dtype=float):
+        for _ in range(30):
+            H, r = trial(e, x, history)
+            f = r.stress[0, lat, lat]
+            scale = max(abs(r.stress[0, axis, axis]), 1.0)
+            if np.max(np.abs(f)) < 1e-9 * scale:
+                break
+            J = np.empty((2, 2))
+            for j in range(2):
+                dx = np.zeros(2)
+                dx[j] = 1e-7
+                J[:, j] = (trial(e, x + dx, history)[1].stress[0, lat, lat] - f) / 1e-7
+            x = x - np.linalg.lstsq(J, f, rcond=None)[0]
+        rows.append((H[0], r))
+        history = r.history
+    return PointResult(
+        stress=np.stack([r.stress[0] for _, r in rows]),
+        omega_matrix=np.array([r.omega_matrix[0] for _, r in rows]),
+        omega_yarn=np.stack([r.omega_yarn[0] for _, r in rows]),
+        history=history, kappa=np.stack([r.kappa[0] for _, r in rows]),
+    ), np.stack([H for H, _ in rows])

@@ -93,7 +93,8 @@ def gap_test_mesh(scene: dict, comm=MPI.COMM_WORLD):
     if error:
         if comm.rank == rank:
             gmsh.finalize()
-        raise InputError("mesh.file", f"cannot read mesh ({error})", m["file"])
+        raise InputError("mesh.file", f"cannot read mesh {m['file']} ({error})",
+                         scene.get("source"))
     msh, _, facets = compat.model_to_mesh(gmsh.model if comm.rank == rank else None, comm,
                                           rank, gdim=2)
     if comm.rank == rank:

@@ -12,7 +12,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-
 from dolfinx import fem
 from dolfinx.io import XDMFFile
 

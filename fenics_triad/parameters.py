@@ -237,7 +237,8 @@ class Parameters:
             groups = {}
             for section, value in data.items():
                 if section not in _SECTIONS:
-                    raise InputError(section, f"unknown section; expected one of {sorted(_SECTIONS)}")
+                    raise InputError(section,
+                                     f"unknown section; expected one of {sorted(_SECTIONS)}")
                 if not isinstance(value, Mapping):
                     raise InputError(section, "expected a table")
                 groups[section] = _build(_SECTIONS[section], section, value)

@@ -13,10 +13,10 @@ fixed within the step, so the tangent is the damaged secant, regular where damag
 
 from __future__ import annotations
 
-import numpy as np
-import ufl
 from mpi4py import MPI
 
+import numpy as np
+import ufl
 from dolfinx import fem
 
 from . import compat

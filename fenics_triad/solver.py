@@ -16,10 +16,9 @@ from __future__ import annotations
 import dataclasses
 import logging
 
-import numpy as np
-from mpi4py import MPI
 from petsc4py import PETSc
 
+import numpy as np
 from dolfinx.fem import petsc as fem_petsc
 
 from . import compat

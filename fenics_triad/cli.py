@@ -1,0 +1,144 @@
+"""The ``fenics-triad`` command: run, sweep and point.
+
+Exit status: 0 complete, 2 bad input (one line on stderr, no traceback), 3 the solver
+could not go on (everything converged so far is on disk).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import signal
+import sys
+from pathlib import Path
+
+from .errors import InputError, SolverStopped
+
+__all__ = ["main"]
+
+log = logging.getLogger("fenics_triad")
+
+
+def _progress(comm, quiet):
+    if quiet or comm.rank != 0:
+        return None
+
+    def show(row):
+        print(f"step {row['step']:4d} {row['phase']:7s} grip {row['displacement_m'] * 1e3:8.4f} mm"
+              f"  P {row['force_N']:8.3f} N  opening {row['crack_opening_m'] * 1e3:7.4f} mm"
+              f"  it {row['newton_iterations']:2d}  cuts {row['cuts']}"
+              f"  omega_m {row['max_omega_matrix']:.2f} omega_y {row['max_omega_yarn']:.2f}"
+              f"  {row['wall_s']:6.1f} s", flush=True)
+    return show
+
+
+def _run_case(scene_path, out, overrides, quiet):
+    from mpi4py import MPI
+
+    from .gaptest import run_scene
+    from .scene import load_scene
+
+    comm = MPI.COMM_WORLD
+    scene = load_scene(scene_path, overrides)
+    summary = run_scene(scene, out, comm, _progress(comm, quiet))
+    if comm.rank == 0 and not quiet:
+        print(f"{out}: P_max {summary['P_max_N']:.3f} N, G_f {summary['G_f_J_m2']:.3f} J/m^2, "
+              f"{summary['n_steps']} steps, {summary['n_newton']} iterations, "
+              f"{summary['wall_s']:.1f} s, "
+              + ("complete" if summary["completed"] else "STOPPED: " + summary["stop_reason"]),
+              flush=True)
+    return summary
+
+
+def cmd_run(a) -> int:
+    s = _run_case(a.scene, a.out, a.set or [], a.quiet)
+    if not s["completed"]:
+        raise SolverStopped(s["stop_reason"])
+    return 0
+
+
+def cmd_sweep(a) -> int:
+    from mpi4py import MPI
+
+    try:
+        values = [float(v) for v in a.sigma_xx.split(",") if v.strip()]
+    except ValueError:
+        raise InputError("--sigma-xx", f"expected comma-separated numbers (Pa), got "
+                         f"{a.sigma_xx!r}") from None
+    out = Path(a.out)
+    rows, stopped = [], []
+    for v in values:
+        case = out / f"sigma_xx_{v:g}"
+        s = _run_case(a.scene, case, [*(a.set or []), f"loading.sigma_xx={v!r}"], a.quiet)
+        rows.append(s)
+        if not s["completed"]:
+            stopped.append(f"{v:g} Pa: {s['stop_reason']}")
+    if MPI.COMM_WORLD.rank == 0:
+        keys = ["sigma_xx_Pa", "P_d_N", "P_max_N", "G_f_J_m2", "completed", "n_steps",
+                "n_newton", "wall_s"]
+        with open(out / "sweep.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(keys)
+            for s in rows:
+                w.writerow([s[k] for k in keys])
+        print(f"{'sigma_xx [kPa]':>14} {'P_d [N]':>9} {'P_max [N]':>9} {'G_f [J/m2]':>10} done")
+        for s in rows:
+            pd = f"{s['P_d_N']:9.3f}" if s["P_d_N"] is not None else f"{'-':>9}"
+            print(f"{s['sigma_xx_Pa'] / 1e3:14.1f} {pd} {s['P_max_N']:9.3f} "
+                  f"{s['G_f_J_m2']:10.3f} {s['completed']}")
+    if stopped:
+        raise SolverStopped("; ".join(stopped))
+    return 0
+
+
+def cmd_point(a) -> int:
+    from .demo_point import run
+
+    run(Path(a.out), a.params, quiet=a.quiet)
+    return 0
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="fenics-triad", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run one gap-test scene")
+    r.add_argument("scene")
+    r.add_argument("--out", required=True)
+    r.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scene key, e.g. loading.sigma_xx=384e3")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=cmd_run)
+    s = sub.add_parser("sweep", help="run a scene for several sigma_xx")
+    s.add_argument("scene")
+    s.add_argument("--sigma-xx", required=True, help="comma-separated values in Pa")
+    s.add_argument("--out", required=True)
+    s.add_argument("--set", action="append", metavar="KEY=VALUE")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_sweep)
+    m = sub.add_parser("point", help="material-point demo: uniaxial load-unload paths")
+    m.add_argument("--out", default="results/point")
+    m.add_argument("--params", default=None, help="parameter TOML (default: Table I)")
+    m.add_argument("--quiet", action="store_true")
+    m.set_defaults(func=cmd_point)
+    return p
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    # SIGTERM like Ctrl-C: the run closes its files with every converged step in them
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    try:
+        return args.func(args)
+    except InputError as e:
+        print(f"fenics-triad: error: {e}", file=sys.stderr)
+        return 2
+    except SolverStopped as e:
+        print(f"fenics-triad: solver stopped: {e}", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

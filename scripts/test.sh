@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Set up, then run the test suite serially and on 2 MPI ranks, then ruff.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+export OMPI_MCA_rmaps_base_oversubscribe=1 PRTE_MCA_rmaps_default_mapping_policy=:oversubscribe
+.venv/bin/python -m pytest -q tests
+mpirun -n 2 .venv/bin/python -m pytest -q -p no:cacheprovider tests
+.venv/bin/ruff check fenics_triad tests demos meshes benchmarks

@@ -1,0 +1,64 @@
+import numpy as np
+import pytest
+from ufl_eval import scalar_law
+
+from fenics_triad import damage as dmg
+from fenics_triad import material_point as mp
+from fenics_triad.parameters import Parameters
+
+P = Parameters()
+
+
+def test_matrix_damage_breakpoints():
+    m = P.matrix
+    e = [0.0, m.eps_mc, m.eps_mc + 0.25 * (m.eps_mf - m.eps_mc), m.eps_mf, 1.5]
+    np.testing.assert_allclose(scalar_law(dmg.matrix_damage, e, m), [0, 0, 0.25, 1, 1],
+                               atol=1e-12)
+
+
+def test_axial_damage_breakpoints_and_continuity():
+    a = P.yarn_axial_damage
+    e1 = a.eps_N1
+    w = scalar_law(dmg.yarn_axial_damage, [-0.2, a.eps_N0, e1 - 1e-9, e1, e1 + 1e-9, 0.6], a)
+    assert w[0] == 0 and w[1] == 0
+    assert w[2] == pytest.approx(0.25, abs=1e-6) and w[3] == pytest.approx(0.25, abs=1e-3)
+    assert abs(w[4] - w[2]) < 1e-3  # continuous at eps_N1 with Table I
+    assert w[5] == pytest.approx(1.0, abs=1e-12)  # limit 1
+    grid = np.linspace(0.3, 0.7, 400)
+    assert np.all(np.diff(scalar_law(dmg.yarn_axial_damage, grid, a)) >= -1e-12)
+
+
+def test_transverse_damage_breakpoints():
+    t = P.yarn_transverse_damage
+    mid = 0.5 * (t.eps_T0 + t.eps_Tc)
+    np.testing.assert_allclose(
+        scalar_law(dmg.yarn_transverse_damage, [0.1, t.eps_T0, mid, t.eps_Tc, 0.5], t),
+        [0, 0, 0.5, 1, 1], atol=1e-12)
+
+
+def test_crack_band_scales_softening():
+    m = P.matrix
+    # r = 1/4 stretches the softening 4 times: omega = 0.25 at eps_mc + (eps_mf - eps_mc)
+    w = scalar_law(lambda e: dmg.matrix_damage(e, m, 0.25), [m.eps_mf, m.eps_mc + 4 * 0.03])
+    np.testing.assert_allclose(w, [0.25, 1.0], atol=1e-9)
+
+
+def test_irreversibility_load_unload_reload():
+    path = np.concatenate([np.linspace(0, 0.71, 8), np.linspace(0.71, 0.2, 5),
+                           np.linspace(0.2, 0.71, 5), [0.72]])
+    H = np.zeros((len(path), 3, 3))
+    H[:, 0, 0] = path
+    params = Parameters().to_dict()
+    params["volume_fraction"] = {"matrix": 1.0, "yarn": 0.0}
+    r = mp.evaluate(H, params=params)
+    om = r.omega_matrix
+    peak = (0.71 - 0.698) / 0.03
+    assert om.max() == pytest.approx((0.72 - 0.698) / 0.03, rel=1e-10)
+    np.testing.assert_allclose(om[7:18], peak, rtol=1e-10)  # unloading keeps damage
+    # unloading is secant: stress / strain = (1 - omega) * C11
+    E, nu = 1.51e6, 0.49
+    C11 = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+    np.testing.assert_allclose(r.stress[8:17, 0, 0] / path[8:17], (1 - peak) * C11, rtol=1e-10)
+    # the history passed on continues the path
+    r2 = mp.evaluate(H[10:11], params=params, history=r.kappa[9])
+    assert r2.omega_matrix[0] == pytest.approx(peak, rel=1e-12)

@@ -1,0 +1,90 @@
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+
+from fenics_triad.gaptest import run_scene
+from fenics_triad.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = ROOT / "demos" / "gap_test_quick.toml"
+CLI = [sys.executable, "-m", "fenics_triad.cli"]
+
+
+def _curve(path):
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    return np.array([[float(r["displacement_m"]), float(r["force_N"])] for r in rows])
+
+
+def _shared_tmp(tmp_path_factory, name):
+    d = tmp_path_factory.mktemp(name) if MPI.COMM_WORLD.rank == 0 else None
+    return Path(MPI.COMM_WORLD.bcast(str(d) if d else None, root=0))
+
+
+def test_quick_scene_runs_to_separation(tmp_path_factory):
+    out = _shared_tmp(tmp_path_factory, "quick")
+    s = run_scene(load_scene(QUICK), out)
+    assert s["completed"] and s["stop_reason"] == "separation"
+    c = _curve(out / "curve.csv")
+    assert len(c) == s["n_steps"]
+    assert c[-1, 1] < 0.01 * s["P_max_N"]  # separation: force below 1% of P_max
+    # G_f = W / (C0 H0), W the area under the whole curve (eq. 1)
+    W = np.sum(0.5 * (c[1:, 1] + c[:-1, 1]) * np.diff(c[:, 0])) + 0.5 * c[0, 1] * c[0, 0]
+    assert s["W_J"] == pytest.approx(W, rel=1e-6)
+    assert s["G_f_J_m2"] == pytest.approx(W / (0.016 * 1.5e-3), rel=1e-6)
+    assert (out / "fields.xdmf").exists() and (out / "summary.json").exists()
+
+
+@pytest.mark.serial
+def test_two_ranks_give_the_serial_curve(tmp_path):
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    for n, d in ((1, tmp_path / "s"), (2, tmp_path / "p")):
+        cmd = CLI + ["run", str(QUICK), "--out", str(d), "--quiet"]
+        if n > 1:
+            cmd = [shutil.which("mpirun"), "-n", "2", "--oversubscribe"] + cmd
+        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+    a, b = _curve(tmp_path / "s" / "curve.csv"), _curve(tmp_path / "p" / "curve.csv")
+    assert a.shape == b.shape
+    np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
+    sa = json.loads((tmp_path / "s" / "summary.json").read_text())
+    sb = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert sb["G_f_J_m2"] == pytest.approx(sa["G_f_J_m2"], rel=1e-6)
+
+
+BAD = [
+    ("[geometry]\nthickness = -1.5e-3\n", "geometry.thickness"),
+    ("[geometry]\nnotch_length = 0.05\n", "geometry.notch_length"),
+    ("[mesh]\nband_size = 0.0\n", "mesh.band_size"),
+    ("[loading]\nsigma_xx = \"384 kPa\"\n", "loading.sigma_xx"),
+    ("[loading]\nsigmaxx = 1.0\n", "loading.sigmaxx"),
+    ("[geometry\nwidth = 1\n", "scene"),
+    ("[mesh]\nfile = \"missing.msh\"\n", "mesh.file"),
+    ("[parameters.matrix]\nnu = 0.7\n", "matrix.nu"),
+    ("[model]\nstrain = \"log\"\n", "model.strain"),
+    ("[mesh]\nband_size = 6.0e-3\nfar_size = 8.0e-3\n", "mesh.band_size"),
+]
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("text, key", BAD)
+def test_bad_input_exits_2_with_one_line(tmp_path, text, key):
+    scene = tmp_path / "bad.toml"
+    scene.write_text(text)
+    out = tmp_path / "out"
+    r = subprocess.run(CLI + ["run", str(scene), "--out", str(out), "--quiet"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr
+    assert key in lines[0] and str(scene) in lines[0]
+    assert not (out / "summary.json").exists()
