@@ -115,7 +115,8 @@ class BorderedNewton:
             if not self._backsolve(self.b, self.d2):
                 return NewtonResult(False, it, rnorm, "linear solve failed")
             if mode == "grip":
-                w.axpy(1.0, self.d2)
+                dlam = 0.0
+                self.d1.set(0.0)
             else:
                 with self.bg.localForm() as bl:
                     bl.set(0.0)
@@ -130,11 +131,33 @@ class BorderedNewton:
                 if not np.isfinite(denom) or abs(denom) < 1e-300:
                     return NewtonResult(False, it, rnorm, "constraint not controllable")
                 dlam = (gap - self.c.dot(self.d2)) / denom
-                w.axpy(1.0, self.d2)
-                w.axpy(dlam, self.d1)
-                self.lam += dlam
-            w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            if not self._update(w, dlam):
+                return NewtonResult(False, it, rnorm, "NaN/Inf in every trial state")
         return NewtonResult(False, self.max_iterations, rnorm, "no convergence")
+
+    def _update(self, w, dlam: float, backtracks: int = 6) -> bool:
+        """w += a (d2 + dlam d1), halving a while the trial state gives NaN/Inf.
+
+        Fully damaged cells carry no stress, so a full Newton update can invert them
+        (ln det C of a Hencky strain is then NaN); a shorter update keeps them valid.
+        """
+        w0 = w.copy()
+        lam0, a = self.lam, 1.0
+        for _ in range(backtracks + 1):
+            w.axpy(a, self.d2)
+            w.axpy(a * dlam, self.d1)
+            self.lam = lam0 + a * dlam
+            w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            self._assemble_residual()
+            if np.isfinite(self.b.norm()):
+                w0.destroy()
+                return True
+            w0.copy(w)
+            w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            a *= 0.5
+        self.lam = lam0
+        w0.destroy()
+        return False
 
     def _factorise(self) -> bool:
         self.A.zeroEntries()
