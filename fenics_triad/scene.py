@@ -58,9 +58,9 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "min_step": 1.0e-9,
         "max_step": 2.0e-4,
         "damage_tolerance": 0.1,  # IMPL-EX: target max |omega_implicit - omega_extrapolated|
-        "rtol": 1.0e-8,
+        "rtol": 1.0e-6,
         "atol": 1.0e-10,
-        "max_iterations": 25,
+        "max_iterations": 40,
         "max_steps": 3000,
         "tangent_damage_cap": 0.999999,  # tangent only: keeps fully damaged cells regular
         "stop_force_fraction": 0.01,
