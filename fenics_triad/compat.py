@@ -94,8 +94,21 @@ def quadrature_points(msh, degree: int) -> np.ndarray:
     """Reference points of the default quadrature rule (the forms' dx rule)."""
     import basix
 
-    cell = basix.cell.string_to_type(msh.topology.cell_name())
-    return basix.make_quadrature(cell, degree)[0]
+    return np.asarray(basix.make_quadrature(_basix_cell(msh), degree)[0])
+
+
+def quadrature_weights(msh, degree: int) -> np.ndarray:
+    """Reference weights of the default quadrature rule."""
+    import basix
+
+    return np.asarray(basix.make_quadrature(_basix_cell(msh), degree)[1])
+
+
+def _basix_cell(msh):
+    import basix
+
+    name = msh.topology.cell_name()
+    return getattr(basix.CellType, name if isinstance(name, str) else name.name)
 
 
 def _options(form_options, jit_options):

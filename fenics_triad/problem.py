@@ -77,7 +77,7 @@ class TriadProblem:
         md = {"quadrature_degree": quadrature_degree, "quadrature_scheme": "default"}
         self.dx = ufl.Measure("dx", domain=msh, metadata=md)
         self.q_points = compat.quadrature_points(msh, quadrature_degree)
-        self._q_weights = _quadrature_weights(msh, quadrature_degree)
+        self._q_weights = compat.quadrature_weights(msh, quadrature_degree)
         self.F = ufl.variable(deformation_gradient(u, e33, measure))
         self.H = strain(self.F, measure, self.plane)
         r = 1.0 if band_ratio is None else band_ratio
@@ -195,9 +195,3 @@ class TriadProblem:
         v = self._eval(self._output_expr).reshape(-1, len(self._q_weights), 5)
         return np.einsum("cpk,p->ck", v, self._q_weights / self._q_weights.sum())
 
-
-def _quadrature_weights(msh, degree):
-    import basix
-
-    cell = basix.cell.string_to_type(msh.topology.cell_name())
-    return np.asarray(basix.make_quadrature(cell, degree)[1])
