@@ -17,7 +17,9 @@ def constant(value):
 
 
 def evaluate(expr):
-    e = ufl.as_ufl(expr)
+    x = ufl.SpatialCoordinate(_MESH)
+    # FFCx 0.9 rejects an Expression without coefficients: tie it to x at no cost
+    e = ufl.as_ufl(expr) * (1 + x[0] - x[0])
     shape = e.ufl_shape
     ex = compat.expression(e, np.array([[1 / 3, 1 / 3]]))
     return compat.eval_expression(ex, _MESH, [0])[0].reshape(shape)
