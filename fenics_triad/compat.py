@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 import ufl
 from dolfinx import fem
-from dolfinx import mesh as dmesh
 
 __all__ = [
     "ScalarType",
@@ -37,8 +36,7 @@ if _NEW:
 else:
     from petsc4py.PETSc import ScalarType  # noqa: N812
 
-#: FFCx options used for every form and Expression.
-FORM_OPTIONS = {"quadrature_degree": None, "sum_factorization": False}
+#: JIT options for every form and Expression (a long timeout: parallel cold compiles wait).
 JIT_OPTIONS = {"cffi_extra_compile_args": ["-O2"], "timeout": 600}
 
 
@@ -182,6 +180,3 @@ def num_local_cells(msh) -> int:
     im = msh.topology.index_map(msh.topology.dim)
     return im.size_local + im.num_ghosts
 
-
-def locate_entities_boundary(msh, dim, marker):
-    return dmesh.locate_entities_boundary(msh, dim, marker)

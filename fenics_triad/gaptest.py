@@ -279,9 +279,3 @@ def _opening_phase(gt: GapTest, scene, commit, state) -> str:
                                 f"before separation (force {P:.4g} N)")
     raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")
 
-
-def cost(summary: dict) -> str:
-    return (f"{summary['n_steps']} steps, {summary['n_newton']} Newton iterations, "
-            f"{summary['wall_s']:.1f} s")
-
-
