@@ -97,6 +97,15 @@ class TriadComposite:
         t = self.triads
         self._frames = [(_vec(t.n[k]), _vec(t.m[k]), _vec(t.l[k])) for k in range(len(t))]
 
+    @property
+    def has_potential(self) -> bool:
+        """True when T = dpsi/dH with psi = 1/2 T : H at fixed damage.
+
+        The geometric stage (10) scales the whole local stress by eps_sw / eps_N, which is
+        not a gradient, so with it on no stored energy is defined.
+        """
+        return not (self.effects.geometric_stage and bool(self.triads.geometric.any()))
+
     # -- history layout --------------------------------------------------------------
     @property
     def history_names(self) -> list[str]:

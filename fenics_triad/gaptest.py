@@ -75,17 +75,23 @@ class GapTest:
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
         ex = ufl.as_vector([1.0, 0.0])
 
+        def clip_travel(v):  # int v_x over the right clips minus the left ones
+            return ufl.dot(v, ex) * ds(RIGHT) - ufl.dot(v, ex) * ds(LEFT)
+
         def external(v):  # dead load sigma_xx per unit reference length (per thickness)
-            return self.sigma_scale * sxx * (ufl.dot(v, ex) * ds(RIGHT) - ufl.dot(v, ex) * ds(LEFT))
+            return self.sigma_scale * sxx * clip_travel(v)
 
         sol = scene["solver"]
         t0 = time.perf_counter()
         self.problem = TriadProblem(msh, self.model, m["strain"], m["degree"],
                                     m["quadrature_degree"], sol["scheme"], ratio,
-                                    sol["tangent_damage_cap"], external if sxx else None)
+                                    sol["damage_cap"], external if sxx else None)
         self.jit_s = time.perf_counter() - t0
+        u = ufl.split(self.problem.w)[0]
+        self._clip_travel = compat.form(clip_travel(u)) if sxx else None
         bcs, grip = self._boundary_conditions()
-        self.solver = BorderedNewton(self.problem, bcs, grip, self._opening_vector(),
+        self.notch_gauge, control = self._opening_vectors()
+        self.solver = BorderedNewton(self.problem, bcs, grip, control,
                                      sol["rtol"], sol["atol"], sol["max_iterations"])
         self.n_dofs = self.problem.W.dofmap.index_map.size_global * \
             self.problem.W.dofmap.index_map_bs
@@ -110,27 +116,60 @@ class GapTest:
         grip = fem.locate_dofs_topological(Wu.sub(1), 1, top)
         return bcs, grip
 
-    def _opening_vector(self):
-        """c with c . w = u_y(0, +w_n/2) - u_y(0, -w_n/2), the opening at the notch centre."""
+    def clip_travel(self) -> float:
+        """int u_x ds over the right clips minus the left ones (m^2; 0 without sigma_xx)."""
+        if self._clip_travel is None:
+            return 0.0
+        return self.comm.allreduce(fem.assemble_scalar(self._clip_travel), op=MPI.SUM)
+
+    def notch_opening(self) -> float:
+        """Crack opening at the notch centre, u_y(0, w_n/2) - u_y(0, -w_n/2) (m)."""
+        return self.notch_gauge.dot(compat.petsc_vec(self.problem.w))
+
+    def _gauge_vector(self, points, required=True):
+        """c with c . w = mean over points (x, y) of u_y(x, y) - u_y(x, -y); None if absent."""
         Wu = self.problem.W.sub(0)
         Vy, _ = Wu.sub(1).collapse()
-        hw = self.scene["geometry"]["notch_width"] / 2
         c = compat.petsc_vec(self.problem.g).duplicate()
         c.set(0.0)
         n_owned = self.problem.W.dofmap.index_map.size_local * self.problem.W.dofmap.index_map_bs
         found = 0
-        for sign in (1.0, -1.0):
-            dofs = fem.locate_dofs_geometrical(
-                (Wu.sub(1), Vy),
-                lambda x, s=sign: np.isclose(x[0], 0.0, atol=1e-9) & np.isclose(
-                    x[1], s * hw, atol=1e-9))[0]
-            owned = dofs[dofs < n_owned]
-            c.array[owned] = sign
-            found += self.comm.allreduce(len(owned))
-        if found != 2:
-            raise InputError("mesh", "no mesh nodes at the notch centre (0, +-notch_width/2) "
-                             "for the crack-opening gauge", self.scene.get("source"))
+        for x0, y0 in points:
+            for sign in (1.0, -1.0):
+                dofs = fem.locate_dofs_geometrical(
+                    (Wu.sub(1), Vy),
+                    lambda x, s=sign: np.isclose(x[0], x0, atol=1e-9) & np.isclose(
+                        x[1], s * y0, atol=1e-9))[0]
+                owned = dofs[dofs < n_owned]
+                c.array[owned] = sign / len(points)
+                found += self.comm.allreduce(len(owned))
+        if found != 2 * len(points):
+            c.destroy()
+            if required:
+                raise InputError("mesh", "no mesh nodes at the notch centre (0, +-notch_width/2) "
+                                 "for the crack-opening gauge", self.scene.get("source"))
+            return None
         return c
+
+    def _opening_vectors(self):
+        """(notch-opening gauge, control gauge).
+
+        The control is the mean opening at the notch centre and at both ligament ends
+        (x = +-W/2, y = +-band_height/2): once the ligament next to the notch has broken,
+        the notch opening stalls while the ends still open, so a notch-only control loses
+        the path in the tail.
+        """
+        g = self.scene["geometry"]
+        notch = [(0.0, g["notch_width"] / 2)]
+        c_notch = self._gauge_vector(notch)
+        y_end = self.scene["mesh"]["band_height"] / 2
+        c = self._gauge_vector(notch + [(-g["width"] / 2, y_end), (g["width"] / 2, y_end)],
+                               required=False)
+        if c is None:
+            log.warning("no nodes at the ligament ends (+-W/2, +-band_height/2): "
+                        "crack-opening control by the notch opening only")
+            c = c_notch
+        return c_notch, c
 
 
 def _band_cells(msh, band_height):
@@ -152,10 +191,31 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
     writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"])
     state = dict(step=0, work=0.0, P_max=0.0, P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
                  P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None)
+    # energy on the equilibrium states (damage fixed within a step): external work of
+    # grip and clips, stored energy, dissipation at the damage updates between Newton solves
+    energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy() * H0,
+                  side_force=0.0, travel=0.0, P_start=0.0, stored_start=0.0)
+    sxx = load["sigma_xx"]
     rows = []
 
+    def predict(ratio):
+        """IMPL-EX predictor, and the energy of the last converged state under it."""
+        p.extrapolate(ratio)
+        energy["P_start"] = s.reaction() * H0
+        energy["stored_start"] = p.stored_energy() * H0
+
     def commit(phase, res, err, cuts):
+        n_prev = energy["stored"]
+        P_eq = s.reaction() * H0
+        stored_eq = p.stored_energy() * H0
+        side_force = float(gt.sigma_scale.value) * sxx * H0
+        travel = gt.clip_travel()
+        energy["external"] += 0.5 * (energy["P_start"] + P_eq) * (s.lam - state["lam_prev"]) \
+            + 0.5 * (energy["side_force"] + side_force) * (travel - energy["travel"])
+        energy["side_force"], energy["travel"] = side_force, travel
         p.advance()
+        energy["stored"] = p.stored_energy() * H0
+        energy["dissipated"] += (n_prev - energy["stored_start"]) + (stored_eq - energy["stored"])
         state["step"] += 1
         P = s.reaction() * H0
         dlam = s.lam - state["lam_prev"]
@@ -166,10 +226,11 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
         om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
         oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
         row = dict(step=state["step"], phase=phase, displacement_m=s.lam, force_N=P,
-                   crack_opening_m=s.opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
+                   crack_opening_m=gt.notch_opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
                    * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
                    max_omega_matrix=om, max_omega_yarn=oy, work_J=state["work"],
-                   implex_error=err, wall_s=time.perf_counter() - wall0)
+                   external_work_J=energy["external"], stored_energy_J=energy["stored"],
+                   dissipated_J=energy["dissipated"], implex_error=err, wall_s=time.perf_counter() - wall0)
         rows.append(row)
         writer.row(row)
         n = state["step"]
@@ -200,7 +261,9 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
                     step_first_matrix_damage=state["first_matrix"],
                     step_first_yarn_rupture=state["first_rupture"], h_ref_m=gt.h_ref,
                     scheme=sol["scheme"], control=sol["control"],
-                    strain=scene["model"]["strain"])
+                    strain=scene["model"]["strain"], external_work_J=energy["external"],
+                    stored_energy_J=energy["stored"], dissipated_J=energy["dissipated"],
+                    energy_balance_error=_balance(energy))
 
     completed, reason = False, ""
     try:
@@ -209,7 +272,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
             n = load["ramp_steps"]
             for i in range(1, n + 1):
                 gt.sigma_scale.value = i / n
-                p.extrapolate(0.0)
+                predict(0.0)
                 res = s.solve(0.0, "grip")
                 if not res.converged:
                     raise SolverStopped(f"side load: the specimen cannot carry sigma_xx = "
@@ -217,7 +280,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
                                         f"({res.reason} at {100 * i / n:.0f}% of the ramp)")
                 p.update()
                 commit("ramp", res, 0.0, 0)
-        reason = _opening_phase(gt, scene, commit, state)
+        reason = _opening_phase(gt, scene, commit, predict, state)
         completed = reason == "separation"
     except SolverStopped as e:
         reason = str(e)
@@ -233,7 +296,15 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
     return result
 
 
-def _opening_phase(gt: GapTest, scene, commit, state) -> str:
+def _balance(energy) -> float:
+    """|W_ext - (stored + dissipated)| / W_ext (NaN without a potential or work)."""
+    ext = energy["external"]
+    if not ext or math.isnan(energy["stored"]):
+        return math.nan
+    return abs(ext - energy["stored"] - energy["dissipated"]) / abs(ext)
+
+
+def _opening_phase(gt: GapTest, scene, commit, predict, state) -> str:
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
     mode = "opening" if sol["control"] == "crack_opening" else "grip"
@@ -245,7 +316,7 @@ def _opening_phase(gt: GapTest, scene, commit, state) -> str:
         lam0 = s.lam
         cuts, err_cut = 0, math.inf
         while True:
-            p.extrapolate(0.0 if dtau_prev is None else dtau / dtau_prev)
+            predict(0.0 if dtau_prev is None else dtau / dtau_prev)
             res = s.solve(tau + dtau, mode)
             err = 0.0
             if res.converged:

@@ -13,6 +13,8 @@ fixed within the step, so the tangent is the damaged secant, regular where damag
 
 from __future__ import annotations
 
+import math
+
 from mpi4py import MPI
 
 import numpy as np
@@ -52,13 +54,14 @@ class TriadProblem:
         quadrature_degree: the dx rule; history lives at its points.
         scheme: "implex" or "implicit".
         band_ratio: crack-band ratio r (DG0 Function) or None (r = 1).
-        tangent_cap: damage is capped at this value in the Jacobian only.
+        damage_cap: damage is capped at this value in residual and Jacobian (1 - cap is
+            the residual stiffness of broken points).
         external: callable v -> linear form of the external load (dead load).
     """
 
     def __init__(self, msh, model: TriadComposite, measure="hencky", degree=1,
                  quadrature_degree=1, scheme="implex", band_ratio=None,
-                 tangent_cap=0.999999, external=None):
+                 damage_cap=0.999999, external=None):
         if scheme not in ("implex", "implicit"):
             raise ValueError(f"scheme: expected 'implex' or 'implicit', got {scheme!r}")
         self.mesh, self.model, self.scheme, self.measure = msh, model, scheme, measure
@@ -97,7 +100,7 @@ class TriadProblem:
             kappa_impl = model.history_update(self.H, self.kappa_old)
             kappa = kappa_impl if scheme == "implicit" else self.kappa_trial
             dmg = model.damage(kappa, r)
-            cap = tangent_cap
+            cap = damage_cap
             dmg_t = (None if dmg[0] is None else ufl.min_value(dmg[0], cap),
                      [None if o is None else ufl.min_value(o, cap) for o in dmg[1]])
             self._kappa_expr = compat.expression(kappa_impl, self.q_points)
@@ -108,15 +111,21 @@ class TriadProblem:
         else:
             dmg = dmg_t = (None, [None] * K)
         self.damage = dmg
-        self.T = model.stress(self.H, dmg)
+        # Residual and tangent share the capped damage (a residual stiffness of 1 - cap,
+        # Abaqus' DMAX): with damage at exactly 1 a node inside a broken band floats and
+        # the plane-stress e33 of a broken cell drifts (T_33 = 0 for any e33), so Newton's
+        # updates there are unbounded (design.md section 3).
+        self.T = model.stress(self.H, dmg_t)
         dw = ufl.TestFunction(self.W)
         dH = ufl.derivative(self.H, self.w, dw)
         self.R_internal = ufl.inner(self.T, dH) * self.dx
         R = self.R_internal
-        R_t = ufl.inner(model.stress(self.H, dmg_t), dH) * self.dx
         if external is not None:
-            R, R_t = R - external(v), R_t - external(v)
-        J = ufl.derivative(R_t, self.w, ufl.TrialFunction(self.W))
+            R = R - external(v)
+        J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
+        # stored energy per unit thickness (J/m), only where a potential exists
+        self.stored_energy_form = (compat.form(0.5 * ufl.inner(self.T, self.H) * self.dx)
+                                   if model.has_potential else None)
         self.residual = compat.form(R)
         self.jacobian = compat.form(J)
         self.jacobian_lifting = compat.form(ufl.action(J, self.g))
@@ -164,6 +173,12 @@ class TriadProblem:
             self.kappa_prev.x.array[:] = self.kappa_old.x.array
             self.kappa_old.x.array[:] = self.kappa_new
             self.kappa_trial.x.array[:] = self.kappa_new
+
+    def stored_energy(self) -> float:
+        """psi = int 1/2 T : H dx at the current state and damage (NaN without a potential)."""
+        if self.stored_energy_form is None:
+            return math.nan
+        return self.mesh.comm.allreduce(fem.assemble_scalar(self.stored_energy_form), op=MPI.SUM)
 
     # -- output ----------------------------------------------------------------------
     def cauchy_stress(self):

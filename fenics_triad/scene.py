@@ -24,7 +24,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "notch_width": 0.5e-3,  # m, slot cut by the blade
         "stitch_width": 4.0e-3,  # m, wale spacing (RVE width)
         "stitch_height": 2.865e-3,  # m, course spacing
-        "clip_extent": 1.0,  # fraction of each side under the clips
+        "clip_extent": 1.0,  # clips end at |y| = clip_extent * height / 2
+        "clip_gap": 0.0,  # m, side segment |y| < clip_gap / 2 left free (clips off the crack)
     },
     "mesh": {
         "file": "",  # a user mesh (.msh with the same physical groups); "" = generate
@@ -62,7 +63,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "atol": 1.0e-10,
         "max_iterations": 40,
         "max_steps": 3000,
-        "tangent_damage_cap": 0.999999,  # tangent only: keeps fully damaged cells regular
+        "damage_cap": 0.999999,  # damage at most this: residual stiffness 1 - cap (Abaqus DMAX)
         "stop_force_fraction": 0.01,
     },
     "output": {
@@ -74,7 +75,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 
 ASSUMED = {
     "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_width",
-    "geometry.stitch_width", "geometry.stitch_height", "geometry.clip_extent",
+    "geometry.stitch_width", "geometry.stitch_height", "geometry.clip_extent", "geometry.clip_gap",
     "loading.grip_x", "model.h_ref", "mesh.far_size", "mesh.band_size", "mesh.band_height",
 }
 
@@ -149,6 +150,8 @@ def _check(s: dict, source: str) -> None:
         raise InputError("mesh.band_height", "need notch_width < band_height < height", source)
     if not 0 < g["clip_extent"] <= 1:
         raise InputError("geometry.clip_extent", "must be in (0, 1]", source)
+    if not 0 <= g["clip_gap"] < g["clip_extent"] * g["height"]:
+        raise InputError("geometry.clip_gap", "must be in [0, clip_extent * height)", source)
     if m["band_size"] > m["far_size"]:
         raise InputError("mesh.band_size", "must not exceed mesh.far_size", source)
     sol = s["solver"]
@@ -163,8 +166,8 @@ def _check(s: dict, source: str) -> None:
         raise InputError("model.quadrature_degree", "expected 1..8", source)
     if s["loading"]["ramp_steps"] < 1 or s["solver"]["max_steps"] < 1:
         raise InputError("loading.ramp_steps", "ramp_steps and max_steps must be >= 1", source)
-    if not 0 < s["solver"]["tangent_damage_cap"] <= 1:
-        raise InputError("solver.tangent_damage_cap", "must be in (0, 1]", source)
+    if not 0 < s["solver"]["damage_cap"] <= 1:
+        raise InputError("solver.damage_cap", "must be in (0, 1]", source)
     if s["output"]["fields_every"] < 1:
         raise InputError("output.fields_every", "must be >= 1", source)
 

@@ -1,0 +1,122 @@
+"""An un-notched strip pulled in y: the patch test, snap-back and cost benchmarks.
+
+x in [0, width], y in [0, length]; bottom u_y = 0 (and u_x = 0 at the origin), top moved
+by lambda in y, sides free, so an intact strip is in uniform uniaxial stress. A weak band
+(rows of cells with a head start on the history) localises the damage; its opening is
+the path-following control.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from mpi4py import MPI
+
+import numpy as np
+from dolfinx import fem
+from dolfinx import mesh as dmesh
+
+from . import compat
+from .constitutive import TriadComposite
+from .problem import TriadProblem
+from .solver import BorderedNewton
+
+__all__ = ["Strip", "StripPath"]
+
+
+@dataclasses.dataclass
+class StripPath:
+    """Converged steps: grip displacement (m), reaction per thickness (N/m), band opening."""
+
+    displacement: list
+    force: list
+    opening: list
+    iterations: list
+    converged: bool
+    reason: str = ""
+
+
+class Strip:
+    """A strip of ``model`` on an nx x ny triangle mesh (plane stress).
+
+    Args:
+        band: (y0, y1) rows whose history starts at ``kappa0`` (None: no band).
+        kappa0: initial history vector in the band (the model's history layout).
+    """
+
+    def __init__(self, model: TriadComposite, width=0.01, length=0.05, nx=2, ny=10,
+                 measure="small", scheme="implex", band=None, kappa0=None, comm=MPI.COMM_WORLD,
+                 rtol=1e-9, atol=1e-12, max_iterations=25, damage_cap=0.999999):
+        self.mesh = dmesh.create_rectangle(comm, [np.array([0.0, 0.0]),
+                                                  np.array([width, length])], [nx, ny])
+        self.width, self.length, self.band = width, length, band
+        self.problem = p = TriadProblem(self.mesh, model, measure, scheme=scheme,
+                                        damage_cap=damage_cap)
+        if band is not None and kappa0 is not None and p.has_history:
+            cells = dmesh.locate_entities(self.mesh, 2, lambda x: (x[1] >= band[0] - 1e-12)
+                                          & (x[1] <= band[1] + 1e-12))
+            q = p._q_index[cells].ravel()
+            nh = model.n_history
+            vals = np.tile(np.asarray(kappa0, dtype=float), len(q) // nh)
+            for f in (p.kappa_old, p.kappa_prev, p.kappa_trial):
+                f.x.array[q] = vals
+        Wu = p.W.sub(0)
+        zero = compat.ScalarType(0.0)
+        fdim = 1
+
+        def edge(y):
+            return dmesh.locate_entities_boundary(self.mesh, fdim,
+                                                  lambda x: np.isclose(x[1], y))
+        bottom, top = edge(0.0), edge(length)
+        V0, _ = Wu.sub(0).collapse()
+        origin = fem.locate_dofs_geometrical(
+            (Wu.sub(0), V0), lambda x: np.isclose(x[0], 0.0) & np.isclose(x[1], 0.0))[0]
+        bcs = [fem.dirichletbc(zero, fem.locate_dofs_topological(Wu.sub(1), fdim, f), Wu.sub(1))
+               for f in (bottom, top)] + [fem.dirichletbc(zero, origin, Wu.sub(0))]
+        grip = fem.locate_dofs_topological(Wu.sub(1), fdim, top)
+        c = self._gauge() if band is not None else None
+        self.solver = BorderedNewton(p, bcs, grip, c, rtol, atol, max_iterations)
+
+    def _gauge(self):
+        """c . w = u_y(0, y1) - u_y(0, y0): the band opening at the left edge."""
+        Wu = self.problem.W.sub(0)
+        Vy, _ = Wu.sub(1).collapse()
+        c = compat.petsc_vec(self.problem.g).duplicate()
+        c.set(0.0)
+        im = self.problem.W.dofmap.index_map
+        n_owned = im.size_local * self.problem.W.dofmap.index_map_bs
+        for y, sign in ((self.band[1], 1.0), (self.band[0], -1.0)):
+            dofs = fem.locate_dofs_geometrical(
+                (Wu.sub(1), Vy), lambda x, y=y: np.isclose(x[0], 0.0) & np.isclose(x[1], y))[0]
+            c.array[dofs[dofs < n_owned]] = sign
+        if self.mesh.comm.allreduce(int(np.count_nonzero(c.array)), op=MPI.SUM) != 2:
+            raise ValueError(f"strip band {self.band}: its edges must be rows of mesh nodes")
+        return c
+
+    def follow(self, targets, mode="grip") -> StripPath:
+        """Step through ``targets`` (grip displacement or band opening), IMPL-EX or implicit.
+
+        Each step is one Newton solve; the first failure ends the path (no cuts here, so
+        a test sees what the method does on its own).
+        """
+        p, s = self.problem, self.solver
+        out = StripPath([], [], [], [], True)
+        prev = None
+        for k, t in enumerate(targets):
+            dt = t - (targets[k - 1] if k else 0.0)
+            p.extrapolate(0.0 if prev in (None, 0.0) else dt / prev)
+            res = s.solve(t, mode)
+            if not res.converged:
+                out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
+                break
+            p.update()
+            p.advance()
+            prev = dt
+            out.displacement.append(s.lam)
+            out.force.append(s.reaction())
+            out.opening.append(s.opening())
+            out.iterations.append(res.iterations)
+        return out
+
+    def destroy(self):
+        self.solver.destroy()

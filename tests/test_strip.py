@@ -1,0 +1,87 @@
+"""The strip: patch test against the material point, and a snap-back plain Newton misses."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fenics_triad.constitutive import Effects, TriadComposite
+from fenics_triad.knit import from_directions
+from fenics_triad.material_point import uniaxial_stress_path
+from fenics_triad.parameters import Parameters, VolumeFraction
+from fenics_triad.strip import Strip
+
+
+def test_patch_uniform_stretch_is_the_material_point():
+    """An intact strip in Hencky strain carries the material point's uniaxial stress."""
+    st = Strip(TriadComposite(plane=True), measure="hencky", nx=2, ny=4)
+    L = st.length
+    path = st.follow(list(np.linspace(0, 0.17, 7)[1:] * L))  # through eps_sw = 0.12
+    assert path.converged, path.reason
+    lam = np.array(path.displacement)
+    H = np.log(1 + lam / L)
+    mp, _ = uniaxial_stress_path(H, axis=1, plane=True)
+    P_yy = mp.stress[:, 1, 1] / (1 + lam / L)  # first Piola from T, uniaxial stretch
+    assert np.array(path.force) / st.width == pytest.approx(P_yy, rel=1e-8)
+    st.destroy()
+
+
+def _bar_model():
+    """One yarn along y, no matrix, no Poisson coupling: the strip is exactly 1D."""
+    p = Parameters()
+    p = dataclasses.replace(
+        p, volume_fraction=VolumeFraction(0.0, 1.0),
+        yarn=dataclasses.replace(p.yarn, nu_12=0.0, nu_23=0.0))
+    triads = from_directions([[0.0, 1.0, 0.0]], [1.0])
+    return TriadComposite(p, triads, Effects(False, True, False, False), plane=True)
+
+
+def _bar_stress(eps, law, E):
+    """Eq. (19) on a monotonic path, sigma = E (1 - omega_N) eps (independent of the UFL)."""
+    es = np.maximum(eps, law.eps_N0)
+    w = np.where(eps <= law.eps_N0, 0.0, np.where(
+        eps < law.eps_N1, (1 + law.R_drop) * (1 - law.eps_N0 / es),
+        1 - law.R_1 / es * np.exp(-law.R_2 * (es - law.eps_N0) ** law.q)))
+    return E * (1 - w) * eps
+
+
+@pytest.fixture
+def bar():
+    model = _bar_model()
+    law = model.params.yarn_axial_damage
+    L, ny = 0.05, 9
+    h = L / ny
+    band = (4 * h, 5 * h)  # the middle row of cells
+    yield model, law, L, h, band
+
+
+def test_crack_opening_control_passes_the_snap_back(bar):
+    """R_drop = 9.25 over 1% strain in a band 1/10 of the bar: the path turns back."""
+    model, law, L, h, band = bar
+    st = Strip(model, length=L, nx=1, ny=9, band=band, kappa0=[law.eps_N0 + 1e-4])
+    E = model.params.yarn.E_N
+    # band strain through stage 2 (0.40 -> 0.41) and into stage 3, in small steps
+    eps_b = np.concatenate([np.linspace(0.02, 0.40, 20), np.linspace(0.4005, 0.43, 60)])
+    path = st.follow(list(eps_b * h), mode="opening")
+    assert path.converged, path.reason
+    P = np.array(path.force) / st.width
+    lam = np.array(path.displacement)
+    exact = _bar_stress(eps_b, law, E)
+    # every state on the exact path: the band's law, the rest elastic at the same stress
+    assert np.max(np.abs(P - exact)) < 0.02 * exact.max()
+    lam_exact = eps_b * h + (L - h) * exact / E
+    assert np.max(np.abs(lam - lam_exact)) < 0.02 * lam_exact.max()
+    i_peak = int(np.argmax(P))
+    assert lam[i_peak:].min() < 0.8 * lam[i_peak]  # the grip came back: a snap-back
+    st.destroy()
+
+    # plain Newton (implicit damage, grip control) on the same bar cannot follow it
+    plain = Strip(model, length=L, nx=1, ny=9, band=band, kappa0=[law.eps_N0 + 1e-4],
+                  scheme="implicit", max_iterations=25)
+    targets = list(np.linspace(0.02, 1.2, 60) * lam[i_peak])
+    pp = plain.follow(targets, mode="grip")
+    Pp = np.array(pp.force) / st.width
+    past = np.array(pp.displacement) > lam[i_peak] * 1.0001
+    jumped = past.any() and Pp[past].max() < 0.5 * P[i_peak]
+    assert not pp.converged or jumped
+    plain.destroy()
