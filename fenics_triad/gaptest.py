@@ -138,8 +138,8 @@ class GapTest:
             for sign in (1.0, -1.0):
                 dofs = fem.locate_dofs_geometrical(
                     (Wu.sub(1), Vy),
-                    lambda x, s=sign: np.isclose(x[0], x0, atol=1e-9) & np.isclose(
-                        x[1], s * y0, atol=1e-9))[0]
+                    lambda x, s=sign * y0, x0=x0: np.isclose(x[0], x0, atol=1e-9)
+                    & np.isclose(x[1], s, atol=1e-9))[0]
                 owned = dofs[dofs < n_owned]
                 c.array[owned] = sign / len(points)
                 found += self.comm.allreduce(len(owned))
@@ -230,7 +230,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
                    * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
                    max_omega_matrix=om, max_omega_yarn=oy, work_J=state["work"],
                    external_work_J=energy["external"], stored_energy_J=energy["stored"],
-                   dissipated_J=energy["dissipated"], implex_error=err, wall_s=time.perf_counter() - wall0)
+                   dissipated_J=energy["dissipated"], implex_error=err,
+                   wall_s=time.perf_counter() - wall0)
         rows.append(row)
         writer.row(row)
         n = state["step"]

@@ -130,6 +130,9 @@ class TriadProblem:
         self.jacobian = compat.form(J)
         self.jacobian_lifting = compat.form(ufl.action(J, self.g))
         self._output_expr = self._build_output_expr()
+        F2 = self.F
+        self._jacobian_expr = compat.expression(F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0]
+                                                if self.plane else ufl.det(F2), self.q_points)
 
     # -- history ---------------------------------------------------------------------
     @property
@@ -180,15 +183,25 @@ class TriadProblem:
             return math.nan
         return self.mesh.comm.allreduce(fem.assemble_scalar(self.stored_energy_form), op=MPI.SUM)
 
+    def min_jacobian(self) -> float:
+        """Smallest in-plane (2D) or full (3D) det F over all quadrature points."""
+        v = self._eval(self._jacobian_expr)
+        return self.mesh.comm.allreduce(float(v.min()) if v.size else math.inf, op=MPI.MIN)
+
     # -- output ----------------------------------------------------------------------
-    def cauchy_stress(self):
-        """Cauchy stress sigma = P F^T / det F with P = T : dH/dF (small strain: T)."""
+    def first_piola(self):
+        """First Piola-Kirchhoff stress P = T : dH/dF (small strain: T)."""
         if self.measure == "small":
             return self.T
         dHdF = ufl.diff(self.H, self.F)
         i, j, k, l = ufl.indices(4)
-        P = ufl.as_tensor(self.T[i, j] * dHdF[i, j, k, l], (k, l))
-        return P * self.F.T / ufl.det(self.F)
+        return ufl.as_tensor(self.T[i, j] * dHdF[i, j, k, l], (k, l))
+
+    def cauchy_stress(self):
+        """Cauchy stress sigma = P F^T / det F."""
+        if self.measure == "small":
+            return self.T
+        return self.first_piola() * self.F.T / ufl.det(self.F)
 
     def _build_output_expr(self):
         m = self.model

@@ -132,14 +132,15 @@ class BorderedNewton:
                     return NewtonResult(False, it, rnorm, "constraint not controllable")
                 dlam = (gap - self.c.dot(self.d2)) / denom
             if not self._update(w, dlam):
-                return NewtonResult(False, it, rnorm, "NaN/Inf in every trial state")
+                return NewtonResult(False, it, rnorm, "NaN/Inf or det F <= 0 in every trial state")
         return NewtonResult(False, self.max_iterations, rnorm, "no convergence")
 
     def _update(self, w, dlam: float, backtracks: int = 6) -> bool:
-        """w += a (d2 + dlam d1), halving a while the trial state gives NaN/Inf.
+        """w += a (d2 + dlam d1), halving a while the trial state is NaN/Inf or inverted.
 
-        Fully damaged cells carry no stress, so a full Newton update can invert them
-        (ln det C of a Hencky strain is then NaN); a shorter update keeps them valid.
+        Broken cells carry almost no stress, so a full Newton update can invert them
+        (det F <= 0; ln det C of a Hencky strain is then NaN, or a spurious root is
+        found); a shorter update keeps them valid.
         """
         w0 = w.copy()
         lam0, a = self.lam, 1.0
@@ -149,7 +150,7 @@ class BorderedNewton:
             self.lam = lam0 + a * dlam
             w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             self._assemble_residual()
-            if np.isfinite(self.b.norm()):
+            if np.isfinite(self.b.norm()) and self.p.min_jacobian() > 0:
                 w0.destroy()
                 return True
             w0.copy(w)

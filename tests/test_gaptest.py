@@ -88,3 +88,37 @@ def test_bad_input_exits_2_with_one_line(tmp_path, text, key):
     assert len(lines) == 1 and "Traceback" not in r.stderr
     assert key in lines[0] and str(scene) in lines[0]
     assert not (out / "summary.json").exists()
+
+
+def test_energy_balance_before_damage(tmp_path_factory):
+    """External work (grip and clips) = stored energy while nothing has damaged, to 0.5%.
+
+    Needs a potential, so the geometric stage is off. After damage the IMPL-EX balance
+    leaves a gap (the energy the fixed-damage steps release, README), not tested here.
+    """
+    out = _shared_tmp(tmp_path_factory, "energy")
+    scene = load_scene(QUICK, ["model.geometric_stage=false", "loading.sigma_xx=384e3",
+                               "solver.max_steps=8"])
+    s = run_scene(scene, out)
+    assert not s["completed"] and "max_steps" in s["stop_reason"]
+    with open(out / "curve.csv") as fh:
+        rows = [r for r in csv.DictReader(fh) if float(r["max_omega_yarn"]) == 0.0
+                and float(r["max_omega_matrix"]) == 0.0]
+    assert len(rows) >= 4  # ramp and opening steps
+    for r in rows:
+        ext, stored = float(r["external_work_J"]), float(r["stored_energy_J"])
+        assert ext > 0
+        assert abs(ext - stored - float(r["dissipated_J"])) <= 5e-3 * ext
+
+
+@pytest.mark.serial
+@pytest.mark.xfail(strict=True, reason="G_f changes 17% from h_ref/2 to h_ref/4 (README)")
+def test_crack_band_makes_G_f_mesh_objective(tmp_path):
+    """G_f within 5% when the band is refined 2x (h_ref/2 -> h_ref/4)."""
+    G = []
+    for b in (2e-3, 1e-3):
+        s = run_scene(load_scene(QUICK, [f"mesh.band_size={b}"]), tmp_path / f"b{b}",
+                      MPI.COMM_SELF)
+        assert s["completed"]
+        G.append(s["G_f_J_m2"])
+    assert G[1] == pytest.approx(G[0], rel=0.05)

@@ -2,8 +2,15 @@
 
 import dataclasses
 
+from mpi4py import MPI
+
 import numpy as np
 import pytest
+import ufl
+from dolfinx import fem
+from dolfinx import mesh as dmesh
+
+from fenics_triad import compat
 
 from fenics_triad.constitutive import Effects, TriadComposite
 from fenics_triad.knit import from_directions
@@ -85,3 +92,26 @@ def test_crack_opening_control_passes_the_snap_back(bar):
     jumped = past.any() and Pp[past].max() < 0.5 * P[i_peak]
     assert not pp.converged or jumped
     plain.destroy()
+
+
+def test_reaction_by_residual_action_is_the_traction_integral():
+    """The grip force from R . g equals int P n . e_y ds over the grip (Hencky, stretched).
+
+    No damage here: history lives at the cells' quadrature points, which a facet
+    integral cannot read.
+    """
+    st = Strip(TriadComposite(effects=Effects(False, False, False, True), plane=True),
+               measure="hencky", nx=3, ny=5)
+    path = st.follow([0.05 * st.length, 0.15 * st.length])
+    assert path.converged, path.reason
+    msh, p = st.mesh, st.problem
+    top = dmesh.locate_entities_boundary(msh, 1, lambda x: np.isclose(x[1], st.length))
+    tags = dmesh.meshtags(msh, 1, top, np.full(len(top), 1, dtype=np.int32))
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=tags, metadata={"quadrature_degree": 2})
+    n = ufl.FacetNormal(msh)
+    P = p.first_piola()
+    t_y = P[1, 0] * n[0] + P[1, 1] * n[1]
+    traction = msh.comm.allreduce(fem.assemble_scalar(compat.form(t_y * ds(1))), op=MPI.SUM)
+    assert path.force[-1] > 1e3
+    assert traction == pytest.approx(path.force[-1], rel=1e-9)
+    st.destroy()
