@@ -190,7 +190,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
     C0 = scene["geometry"]["notch_length"]
     writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"])
     state = dict(step=0, work=0.0, P_max=0.0, P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
-                 P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None)
+                 P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None, saved=None)
     # energy on the equilibrium states (damage fixed within a step): external work of
     # grip and clips, stored energy, dissipation at the damage updates between Newton solves
     energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy() * H0,
@@ -244,6 +244,19 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
             state["P_d"] = state["P_prev"]
         if P > state["P_max"]:
             state["P_max"], state["step_Pmax"] = P, n
+        elif state["step_Pmax"] == n - 1 and state["saved"] is not None:
+            # the previous step was the peak so far: write its fields (a stage of Fig. 6/7)
+            w_now, k_now = p.w.x.array.copy(), p.kappa_old.x.array.copy() \
+                if p.has_history else None
+            p.w.x.array[:] = state["saved"][0]
+            if p.has_history:
+                p.kappa_old.x.array[:] = state["saved"][1]
+            writer.fields(float(n - 1))
+            p.w.x.array[:] = w_now
+            if p.has_history:
+                p.kappa_old.x.array[:] = k_now
+        state["saved"] = (p.w.x.array.copy(),
+                          p.kappa_old.x.array.copy() if p.has_history else None)
         if stage or n % writer.every == 0:
             writer.fields(float(n))
         state["P_prev"], state["lam_prev"] = P, s.lam

@@ -1,0 +1,36 @@
+"""The literate demos run as scripts (the gap-test demo under mpirun -n 2)."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+
+
+@pytest.mark.serial
+def test_gap_test_demo_under_mpirun(tmp_path):
+    cmd = [shutil.which("mpirun"), "-n", "2", "--oversubscribe", sys.executable,
+           str(ROOT / "demos" / "gap_test.py"), str(ROOT / "demos" / "gap_test_quick.toml"),
+           str(tmp_path)]
+    r = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    table = [ln for ln in r.stdout.splitlines() if ln.strip()[:1].isdigit()]
+    assert len(table) == 3  # printed once, by rank 0
+    for s in ("0", "384000", "872000"):
+        summary = json.loads((tmp_path / f"sigma_xx_{s}" / "summary.json").read_text())
+        assert summary["completed"], summary["stop_reason"]
+        assert f"{summary['P_max_N']:9.2f}" in r.stdout
+
+
+@pytest.mark.serial
+def test_material_point_demo(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "demos" / "material_point.py"),
+                        str(tmp_path)], env=ENV, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (tmp_path / "point.csv").stat().st_size > 0
