@@ -11,7 +11,6 @@ from dolfinx import fem
 from dolfinx import mesh as dmesh
 
 from fenics_triad import compat
-
 from fenics_triad.constitutive import Effects, TriadComposite
 from fenics_triad.knit import from_directions
 from fenics_triad.material_point import uniaxial_stress_path
