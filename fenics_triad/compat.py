@@ -6,6 +6,8 @@ and no other module branches on the dolfinx version.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import ufl
 from dolfinx import fem
@@ -37,7 +39,11 @@ else:
     from petsc4py.PETSc import ScalarType  # noqa: N812
 
 #: JIT options for every form and Expression (a long timeout: parallel cold compiles wait).
+# A long timeout: processes that find another one compiling the same form wait for it
+# (FFCx's default of 10 s fails a sweep run as parallel jobs on a cold cache).
 JIT_OPTIONS = {"cffi_extra_compile_args": ["-O2"], "timeout": 600}
+if os.environ.get("FENICS_TRIAD_JIT_CACHE"):  # e.g. a node-local cache on a cluster
+    JIT_OPTIONS["cache_dir"] = os.environ["FENICS_TRIAD_JIT_CACHE"]
 
 
 def mesh_cell(msh):

@@ -1,0 +1,160 @@
+"""Hard cases stay numerically stable: each asserts a number (issue 4's suite).
+
+The snap-back passages (a bar with R_drop = 9.25 over 1% strain; the gap test) are in
+test_strip.py and test_gaptest.py; a band coarser than h_ref is in the bad-input corpus.
+"""
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+from dolfinx import fem
+
+from fenics_triad import compat
+from fenics_triad import material_point as mp
+from fenics_triad.constitutive import TriadComposite
+from fenics_triad.gaptest import run_scene
+from fenics_triad.parameters import Parameters
+from fenics_triad.scene import load_scene
+from fenics_triad.strip import Strip
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = ROOT / "demos" / "gap_test_quick.toml"
+CLI = [sys.executable, "-m", "fenics_triad.cli"]
+
+
+def _shared_tmp(tmp_path_factory, name):
+    d = tmp_path_factory.mktemp(name) if MPI.COMM_WORLD.rank == 0 else None
+    return Path(MPI.COMM_WORLD.bcast(str(d) if d else None, root=0))
+
+
+@pytest.mark.parametrize("nu", [0.49, 0.4999])
+def test_near_incompressible_matrix_plane_stress(nu):
+    """nu_m -> 1/2: plane stress does not lock (e33 takes the volume change); the strip
+    still reproduces the material point, in few Newton iterations."""
+    p = Parameters()
+    p = dataclasses.replace(p, matrix=dataclasses.replace(p.matrix, nu=nu))
+    model = TriadComposite(p, plane=True)
+    st = Strip(model, measure="hencky", nx=2, ny=4)
+    path = st.follow([0.05 * st.length, 0.1 * st.length])
+    assert path.converged, path.reason
+    assert max(path.iterations) <= 12  # 10 measured at nu = 0.49 and 0.4999
+    lam = np.array(path.displacement)
+    res, _ = mp.uniaxial_stress_path(np.log(1 + lam / st.length), axis=1, params=p,
+                                     plane=True)
+    P_yy = res.stress[:, 1, 1] / (1 + lam / st.length)
+    assert np.array(path.force) / st.width == pytest.approx(P_yy, rel=1e-7)
+    st.destroy()
+
+
+def test_rigid_rotation_is_stress_free():
+    """A 60 degree rigid rotation: Hencky strain and residual vanish (objectivity)."""
+    st = Strip(TriadComposite(plane=True), measure="hencky", nx=2, ny=3)
+    p = st.problem
+    c, s = np.cos(np.pi / 3), np.sin(np.pi / 3)
+
+    def residual_norm(u):
+        p.w.sub(0).interpolate(u)
+        p.w.x.scatter_forward()
+        st.solver._assemble_residual()
+        return st.solver.b.norm()
+
+    stretched = residual_norm(lambda x: np.vstack([0 * x[0], 0.01 * x[1]]))
+    rotated = residual_norm(lambda x: np.vstack([(c - 1) * x[0] - s * x[1],
+                                                 s * x[0] + (c - 1) * x[1]]))
+    assert stretched > 1.0
+    assert rotated < 1e-9 * stretched
+    st.destroy()
+
+
+def test_tiny_strain_hencky_tangent_is_finite():
+    """At H = 1e-12 the Hencky forms give a finite, nonzero tangent (no 0/0)."""
+    st = Strip(TriadComposite(plane=True), measure="hencky", nx=1, ny=2)
+    p = st.problem
+    p.w.sub(0).interpolate(lambda x: np.vstack([0 * x[0], 1e-12 * x[1]]))
+    p.w.x.scatter_forward()
+    assert st.solver._factorise()
+    norm = st.solver.A.norm()
+    assert np.isfinite(norm) and norm > 1e3
+    st.destroy()
+
+
+def test_yarn_compression_no_damage_no_switch():
+    """eps_N < 0: no axial damage, no switch to the locked stage (alpha = 0), finite."""
+    from ufl_eval import scalar_law
+
+    from fenics_triad import damage as dmg
+    from fenics_triad.constitutive import geometric_switch
+
+    p = Parameters()
+    eps = [-0.9, -0.4, -1e-9, 0.0]
+    assert np.all(scalar_law(dmg.yarn_axial_damage, eps, p.yarn_axial_damage) == 0.0)
+    assert np.all(scalar_law(geometric_switch, eps, p.yarn_geometric.eps_sw) == 0.0)
+    # a yarn along x compressed along x: stress negative, finite and undamaged
+    res, _ = mp.uniaxial_stress_path([-0.05, -0.1, -0.2], axis=0, plane=True)
+    assert np.all(np.isfinite(res.stress)) and np.all(np.diff(res.stress[:, 0, 0]) < 0)
+    assert res.omega_matrix.max() == 0.0
+
+
+def test_inverted_trial_state_is_refused():
+    """A Newton update that would invert cells is shortened until det F > 0."""
+    st = Strip(TriadComposite(plane=True), measure="hencky", nx=2, ny=3)
+    s, p = st.solver, st.problem
+    w = compat.petsc_vec(p.w)
+    s.d1.set(0.0)
+    # d2: squash the strip to -3x its height in y (every cell inverted at full length)
+    V = fem.Function(p.W)
+    V.sub(0).interpolate(lambda x: np.vstack([0 * x[0], -4.0 * x[1]]))
+    V.x.scatter_forward()
+    compat.petsc_vec(V).copy(s.d2)
+    assert s._update(w, 0.0)
+    assert p.min_jacobian() > 0
+    st.destroy()
+
+
+def test_crack_parallel_compression_runs_to_separation(tmp_path_factory):
+    out = _shared_tmp(tmp_path_factory, "compression")
+    s = run_scene(load_scene(QUICK, ["loading.sigma_xx=-200e3"]), out)
+    assert s["completed"], s["stop_reason"]
+    assert s["P_max_N"] > 10
+
+
+@pytest.mark.serial
+def test_side_load_too_large_exits_3_with_the_reason(tmp_path):
+    """sigma_xx = 100 MPa breaks the specimen during the ramp: exit 3, reason, curve kept."""
+    out = tmp_path / "big"
+    r = subprocess.run(CLI + ["run", str(QUICK), "--out", str(out), "--quiet",
+                              "--set", "loading.sigma_xx=100e6"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 3, r.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] is False
+    assert "side load" in summary["stop_reason"]
+    assert "Traceback" not in r.stderr
+    rows = (out / "curve.csv").read_text().splitlines()
+    assert len(rows) - 1 == summary["n_steps"]
+    assert all("nan" not in row.lower() for row in rows)
+
+
+@pytest.mark.serial
+def test_parallel_cold_jit_does_not_fail(tmp_path):
+    """Two processes compile the same forms at once into an empty cache: both finish."""
+    env = dict(os.environ, FENICS_TRIAD_JIT_CACHE=str(tmp_path / "cache"))
+    procs = [subprocess.Popen(CLI + ["run", str(QUICK), "--out", str(tmp_path / f"r{i}"),
+                                     "--quiet", "--set", "solver.max_steps=2"],
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for i in range(2)]
+    for p in procs:
+        _, err = p.communicate(timeout=900)
+        assert p.returncode == 3, err[-2000:]  # stopped by max_steps, not by the JIT
+        assert "cache" not in err.lower()
+    a, b = ([ln.rsplit(",", 1)[0] for ln in (tmp_path / f"r{i}" / "curve.csv").read_text()
+             .splitlines()] for i in range(2))  # all but wall_s
+    assert len(a) == 3 and a == b
