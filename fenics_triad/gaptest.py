@@ -220,11 +220,11 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
         P = s.reaction() * H0
         dlam = s.lam - state["lam_prev"]
         state["work"] += 0.5 * (P + state["P_prev"]) * dlam
-        dmg = p.damage_values(p.kappa_old.x.array) if p.has_history else np.zeros((1, 2))
-        K = len(gt.model.triads)
-        dmg = dmg.reshape(-1, 1 + K)
-        om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
-        oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
+        om = oy = 0.0
+        if p.has_history:
+            dmg = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gt.model.triads))
+            om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
+            oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
         row = dict(step=state["step"], phase=phase, displacement_m=s.lam, force_N=P,
                    crack_opening_m=gt.notch_opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
                    * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
@@ -295,7 +295,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
                 p.update()
                 commit("ramp", res, 0.0, 0)
         reason = _opening_phase(gt, scene, commit, predict, state)
-        completed = reason == "separation"
+        completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
     except KeyboardInterrupt:
@@ -360,6 +360,10 @@ def _opening_phase(gt: GapTest, scene, commit, predict, state) -> str:
                 state["first_rupture"] is not None:
             return "separation"
         if abs(s.lam) > load["max_grip_travel"]:
+            e = gt.model.effects
+            if not (e.yarn_axial_damage or e.yarn_transverse_damage):
+                # intact yarns bridge any crack: separation is impossible, the travel ends it
+                return "grip travel reached"
             raise SolverStopped(f"grip travel {s.lam:.4g} m > loading.max_grip_travel "
                                 f"before separation (force {P:.4g} N)")
     raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")

@@ -1,0 +1,106 @@
+"""Time per Newton iteration: the full triad model against plain neo-Hookean.
+
+Both on the same gap-test mesh and the same mixed space (P1 u, DG0 e33, plane stress),
+measured in one run. One iteration = assemble the Jacobian and residual, factorise with
+MUMPS and solve. Prints one JSON object; the figure is ``ratio`` (full / neo-Hookean).
+
+    python benchmarks/iteration_cost.py [SCENE] [--iterations N]
+    mpirun -n 2 python benchmarks/iteration_cost.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from dolfinx.fem import petsc as fem_petsc
+
+from fenics_triad import compat
+from fenics_triad.gaptest import GapTest
+from fenics_triad.kinematics import deformation_gradient
+from fenics_triad.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def neo_hookean_forms(W, mu=0.5e6, lmbda=25e6, quadrature_degree=1):
+    """Compressible neo-Hookean plane stress on W = (u, e33), F_33 = exp(e33)."""
+    w = fem.Function(W)
+    u, e33 = ufl.split(w)
+    F = deformation_gradient(u, e33, "hencky")
+    J = ufl.det(F)
+    psi = mu / 2 * (ufl.tr(F.T * F) - 3) - mu * ufl.ln(J) + lmbda / 2 * ufl.ln(J) ** 2
+    dx = ufl.Measure("dx", metadata={"quadrature_degree": quadrature_degree})
+    R = ufl.derivative(psi * dx(domain=W.mesh), w, ufl.TestFunction(W))
+    Jac = ufl.derivative(R, w, ufl.TrialFunction(W))
+    return w, compat.form(R), compat.form(Jac)
+
+
+def time_iterations(w, residual, jacobian, n, stretch=0.02):
+    """Mean wall time of n iterations at a uniformly stretched state (no BCs: LU of the
+    regularised system is not needed for timing, so a tiny shift keeps it non-singular)."""
+    w.sub(0).interpolate(lambda x: np.vstack([0 * x[0], stretch * x[1]]))
+    w.x.scatter_forward()
+    A = fem_petsc.create_matrix(jacobian)
+    b = fem_petsc.create_vector(residual)
+    x = b.duplicate()
+    ksp = PETSc.KSP().create(w.function_space.mesh.comm)
+    ksp.setType("preonly")
+    ksp.getPC().setType("lu")
+    ksp.getPC().setFactorSolverType("mumps")
+    times = []
+    for _ in range(n + 1):
+        t0 = time.perf_counter()
+        A.zeroEntries()
+        fem_petsc.assemble_matrix(A, jacobian)
+        A.assemble()
+        A.shift(1e-6 * A.norm(PETSc.NormType.INFINITY))
+        with b.localForm() as bl:
+            bl.set(0.0)
+        fem_petsc.assemble_vector(b, residual)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        ksp.setOperators(A)
+        ksp.solve(b, x)
+        times.append(time.perf_counter() - t0)
+    for o in (A, b, x, ksp):
+        o.destroy()
+    return float(np.mean(times[1:]))  # the first includes symbolic set-up
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scene", nargs="?", default=str(ROOT / "demos" / "gap_test.toml"))
+    ap.add_argument("--iterations", type=int, default=10)
+    a = ap.parse_args(argv)
+    comm = MPI.COMM_WORLD
+    t0 = time.perf_counter()
+    gt = GapTest(load_scene(a.scene), comm)
+    t_build_full = time.perf_counter() - t0
+    p = gt.problem
+    t0 = time.perf_counter()
+    w_nh, R_nh, J_nh = neo_hookean_forms(p.W)
+    t_build_nh = time.perf_counter() - t0
+    t_full = time_iterations(p.w, p.residual, p.jacobian, a.iterations)
+    t_nh = time_iterations(w_nh, R_nh, J_nh, a.iterations)
+    peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
+    out = dict(ratio=t_full / t_nh, seconds_per_iteration_full=t_full,
+               seconds_per_iteration_neo_hookean=t_nh, n_dofs=gt.n_dofs, ranks=comm.size,
+               iterations=a.iterations, build_s_full=t_build_full,
+               build_s_neo_hookean=t_build_nh, peak_rss_MiB=peak / 1024,
+               scene=str(a.scene))
+    if comm.rank == 0:
+        print(json.dumps(out))
+    gt.solver.destroy()
+
+
+if __name__ == "__main__":
+    main()
