@@ -1,4 +1,4 @@
-"""The ``fenics-triad`` command: run, sweep and point.
+"""The ``fenics-triad`` command: run, sweep, plot and point.
 
 Exit status: 0 complete, 2 bad input (one line on stderr, no traceback), 3 the solver
 could not go on (everything converged so far is on disk).
@@ -87,8 +87,21 @@ def cmd_sweep(a) -> int:
             pd = f"{s['P_d_N']:9.3f}" if s["P_d_N"] is not None else f"{'-':>9}"
             print(f"{s['sigma_xx_Pa'] / 1e3:14.1f} {pd} {s['P_max_N']:9.3f} "
                   f"{s['G_f_J_m2']:10.3f} {s['completed']}")
+        if not a.no_plots:
+            from .plots import plot_directory
+
+            for f in plot_directory(out, a.experiment):
+                print(f"wrote {f}")
     if stopped:
         raise SolverStopped("; ".join(stopped))
+    return 0
+
+
+def cmd_plot(a) -> int:
+    from .plots import plot_directory
+
+    for f in plot_directory(Path(a.directory), a.experiment):
+        print(f"wrote {f}")
     return 0
 
 
@@ -115,7 +128,15 @@ def _parser():
     s.add_argument("--out", required=True)
     s.add_argument("--set", action="append", metavar="KEY=VALUE")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG/PDF plots")
+    s.add_argument("--experiment", default=None,
+                   help="measured curve CSV (displacement_m, force_N[, force_min_N, "
+                   "force_max_N]) drawn beside the simulated ones")
     s.set_defaults(func=cmd_sweep)
+    pl = sub.add_parser("plot", help="plot existing results (a sweep or one case)")
+    pl.add_argument("directory")
+    pl.add_argument("--experiment", default=None, help="measured curve CSV, as for sweep")
+    pl.set_defaults(func=cmd_plot)
     m = sub.add_parser("point", help="material-point demo: uniaxial load-unload paths")
     m.add_argument("--out", default="results/point")
     m.add_argument("--params", default=None, help="parameter TOML (default: Table I)")

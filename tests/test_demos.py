@@ -34,3 +34,21 @@ def test_material_point_demo(tmp_path):
                         str(tmp_path)], env=ENV, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     assert (tmp_path / "point.csv").stat().st_size > 0
+
+
+@pytest.mark.serial
+def test_sweep_leaves_plots_beside_the_results(tmp_path):
+    exp = tmp_path / "exp.csv"
+    exp.write_text("displacement_m,force_N,force_min_N,force_max_N\n0,0,0,0\n"
+                   "0.004,60,55,65\n0.006,10,5,15\n")
+    out = tmp_path / "sweep"
+    r = subprocess.run([sys.executable, "-m", "fenics_triad.cli", "sweep",
+                        str(ROOT / "demos" / "gap_test_quick.toml"), "--sigma-xx", "0,872e3",
+                        "--out", str(out), "--quiet", "--experiment", str(exp)],
+                       env=ENV, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    for name in ("force_displacement", "trends"):
+        for ext in ("png", "pdf"):
+            assert (out / f"{name}.{ext}").stat().st_size > 5000
+    rows = (out / "sweep.csv").read_text().splitlines()
+    assert len(rows) == 3

@@ -1,0 +1,114 @@
+"""Plots of gap-test results, as the paper's Fig. 3 / 5 (matplotlib, PNG and PDF).
+
+- ``force_displacement``: the cases' force-displacement curves on one axis, P_d and
+  P_max marked (Fig. 3A / 5A); a measured curve (mean and band) beside them if given.
+- ``trends``: P_max and G_f against sigma_xx (Fig. 3B / 5B).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["plot_directory", "read_case"]
+
+
+def read_case(case: Path) -> dict:
+    """summary.json and curve.csv of one case directory."""
+    try:
+        summary = json.loads((case / "summary.json").read_text())
+        with open(case / "curve.csv") as fh:
+            rows = list(csv.DictReader(fh))
+    except (OSError, ValueError) as e:
+        raise InputError("results", f"cannot read a case ({e})", str(case)) from None
+    rows = [r for r in rows if r["phase"] != "ramp"] or rows
+    return dict(summary=summary,
+                u=np.array([float(r["displacement_m"]) for r in rows]),
+                P=np.array([float(r["force_N"]) for r in rows]))
+
+
+def _experiment(path: Path):
+    """CSV with displacement_m and force_N (mean), optional force_min_N / force_max_N."""
+    try:
+        with open(path) as fh:
+            rows = list(csv.DictReader(fh))
+        u = np.array([float(r["displacement_m"]) for r in rows])
+        P = np.array([float(r["force_N"]) for r in rows])
+    except (OSError, KeyError, ValueError) as e:
+        raise InputError("--experiment", "expected a CSV with columns displacement_m, "
+                         f"force_N[, force_min_N, force_max_N] ({e})", str(path)) from None
+    lo = hi = None
+    if rows and "force_min_N" in rows[0] and "force_max_N" in rows[0]:
+        lo = np.array([float(r["force_min_N"]) for r in rows])
+        hi = np.array([float(r["force_max_N"]) for r in rows])
+    return u, P, lo, hi
+
+
+def plot_directory(directory, experiment=None) -> list[Path]:
+    """Plot every case (sub-directory with summary.json, or the directory itself)."""
+    import matplotlib as mpl
+
+    mpl.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = Path(directory)
+    cases = sorted((p for p in d.iterdir() if (p / "summary.json").is_file()),
+                   key=lambda p: json.loads((p / "summary.json").read_text())["sigma_xx_Pa"]) \
+        if d.is_dir() else []
+    if (d / "summary.json").is_file():
+        cases = [d]
+    if not cases:
+        raise InputError("results", "no case with summary.json found", str(d))
+    data = [read_case(c) for c in cases]
+    written = []
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k in data:
+        s = k["summary"]
+        label = f"sigma_xx = {s['sigma_xx_Pa'] / 1e3:g} kPa" + \
+            ("" if s["completed"] else " (stopped)")
+        (line,) = ax.plot(k["u"] * 1e3, k["P"], label=label)
+        i = int(np.argmax(k["P"]))
+        ax.plot(k["u"][i] * 1e3, k["P"][i], "o", color=line.get_color())
+        if s.get("P_d_N") is not None:
+            j = int(np.argmin(np.abs(k["P"] - s["P_d_N"])))
+            ax.plot(k["u"][j] * 1e3, k["P"][j], "s", mfc="none", color=line.get_color())
+    if experiment is not None:
+        u, P, lo, hi = _experiment(Path(experiment))
+        ax.plot(u * 1e3, P, "k--", label="experiment (mean)")
+        if lo is not None:
+            ax.fill_between(u * 1e3, lo, hi, color="0.8", label="experiment (range)")
+    ax.set_xlabel("grip displacement [mm]")
+    ax.set_ylabel("force [N]")
+    ax.set_title("Gap test: o P_max, [] P_d")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    for ext in ("png", "pdf"):
+        fig.savefig(d / f"force_displacement.{ext}")
+        written.append(d / f"force_displacement.{ext}")
+    plt.close(fig)
+
+    if len(data) > 1:
+        sx = np.array([k["summary"]["sigma_xx_Pa"] for k in data]) / 1e3
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.5))
+        for ax, key, lab in ((a1, "P_max_N", "P_max [N]"), (a2, "G_f_J_m2", "G_f [J/m^2]")):
+            vals = np.array([k["summary"][key] for k in data])
+            done = np.array([k["summary"]["completed"] for k in data])
+            ax.plot(sx, vals, "-", color="C0")
+            ax.plot(sx[done], vals[done], "o", color="C0", label="complete")
+            if (~done).any():
+                ax.plot(sx[~done], vals[~done], "x", color="C3", label="stopped (bound)")
+            ax.set_xlabel("sigma_xx [kPa]")
+            ax.set_ylabel(lab)
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        for ext in ("png", "pdf"):
+            fig.savefig(d / f"trends.{ext}")
+            written.append(d / f"trends.{ext}")
+        plt.close(fig)
+    return written
