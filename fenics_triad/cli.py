@@ -21,7 +21,8 @@ log = logging.getLogger("fenics_triad")
 
 
 def _progress(comm, quiet):
-    if quiet or comm.rank != 0:
+    """One line per converged step on rank 0, when stdout is a terminal and not --quiet."""
+    if quiet or comm.rank != 0 or not sys.stdout.isatty():
         return None
 
     def show(row):
