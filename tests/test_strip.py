@@ -32,12 +32,17 @@ def test_patch_uniform_stretch_is_the_material_point():
     st.destroy()
 
 
-def _bar_model():
-    """One yarn along y, no matrix, no Poisson coupling: the strip is exactly 1D."""
+def _bar_model(G_12=2.75e9):
+    """One yarn along y, no matrix, no Poisson coupling: the strip is exactly 1D.
+
+    The band's two triangles can soften unequally (the crack then localises in one of
+    them, a bifurcation that round-off picks); a stiff shear modulus in a narrow strip
+    makes that mode cost more than the softening releases, so the 1D path is the path.
+    """
     p = Parameters()
     p = dataclasses.replace(
         p, volume_fraction=VolumeFraction(0.0, 1.0),
-        yarn=dataclasses.replace(p.yarn, nu_12=0.0, nu_23=0.0))
+        yarn=dataclasses.replace(p.yarn, nu_12=0.0, nu_23=0.0, G_12=G_12))
     triads = from_directions([[0.0, 1.0, 0.0]], [1.0])
     return TriadComposite(p, triads, Effects(False, True, False, False), plane=True)
 
@@ -61,11 +66,11 @@ def bar():
     yield model, law, L, h, band
 
 
-@pytest.mark.serial  # on 2 ranks this 1 x 9 strip misses the path (open, issue 4 note)
 def test_crack_opening_control_passes_the_snap_back(bar):
-    """R_drop = 9.25 over 1% strain in a band 1/10 of the bar: the path turns back."""
+    """R_drop = 9.25 over 1% strain in a band 1/9 of the bar: the path turns back."""
     model, law, L, h, band = bar
-    st = Strip(model, length=L, nx=1, ny=9, band=band, kappa0=[law.eps_N0 + 1e-4])
+    st = Strip(model, width=2e-3, length=L, nx=1, ny=9, band=band,
+               kappa0=[law.eps_N0 + 1e-4])
     E = model.params.yarn.E_N
     # band strain through stage 2 (0.40 -> 0.41) and into stage 3, in small steps
     eps_b = np.concatenate([np.linspace(0.02, 0.40, 20), np.linspace(0.4005, 0.43, 60)])
@@ -83,7 +88,7 @@ def test_crack_opening_control_passes_the_snap_back(bar):
     st.destroy()
 
     # plain Newton (implicit damage, grip control) on the same bar cannot follow it
-    plain = Strip(model, length=L, nx=1, ny=9, band=band, kappa0=[law.eps_N0 + 1e-4],
+    plain = Strip(model, width=2e-3, length=L, nx=1, ny=9, band=band, kappa0=[law.eps_N0 + 1e-4],
                   scheme="implicit", max_iterations=25)
     targets = list(np.linspace(0.02, 1.2, 60) * lam[i_peak])
     pp = plain.follow(targets, mode="grip")
