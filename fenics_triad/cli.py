@@ -34,7 +34,7 @@ def _progress(comm, quiet):
     return show
 
 
-def _run_case(scene_path, out, overrides, quiet):
+def _run_case(scene_path, out, overrides, quiet, restart=False):
     from mpi4py import MPI
 
     from .gaptest import run_scene
@@ -42,7 +42,7 @@ def _run_case(scene_path, out, overrides, quiet):
 
     comm = MPI.COMM_WORLD
     scene = load_scene(scene_path, overrides)
-    summary = run_scene(scene, out, comm, _progress(comm, quiet))
+    summary = run_scene(scene, out, comm, _progress(comm, quiet), restart=restart)
     if comm.rank == 0 and not quiet:
         print(f"{out}: P_max {summary['P_max_N']:.3f} N, G_f {summary['G_f_J_m2']:.3f} J/m^2, "
               f"{summary['n_steps']} steps, {summary['n_newton']} iterations, "
@@ -53,7 +53,12 @@ def _run_case(scene_path, out, overrides, quiet):
 
 
 def cmd_run(a) -> int:
-    s = _run_case(a.scene, a.out, a.set or [], a.quiet)
+    if a.restart and a.out and Path(a.out).resolve() != Path(a.restart).resolve():
+        raise InputError("--out", "a restart continues in its own directory; give --restart "
+                         "DIR alone", a.out)
+    if not (a.out or a.restart):
+        raise InputError("--out", "an output directory is required", a.scene)
+    s = _run_case(a.scene, a.restart or a.out, a.set or [], a.quiet, restart=bool(a.restart))
     if not s["completed"]:
         raise SolverStopped(s["stop_reason"])
     return 0
@@ -118,7 +123,9 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run one gap-test scene")
     r.add_argument("scene")
-    r.add_argument("--out", required=True)
+    r.add_argument("--out")
+    r.add_argument("--restart", metavar="DIR",
+                   help="continue the run in DIR from its last converged step")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scene key, e.g. loading.sigma_xx=384e3")
     r.add_argument("--quiet", action="store_true")

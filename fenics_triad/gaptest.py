@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from pathlib import Path
 
 from mpi4py import MPI
 
@@ -18,7 +19,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from . import compat
+from . import checkpoint, compat
 from .constitutive import Effects, TriadComposite
 from .errors import InputError, SolverStopped
 from .knit import plain_jersey
@@ -179,24 +180,42 @@ def _band_cells(msh, band_height):
     return dmesh.locate_entities(msh, tdim, lambda x: np.abs(x[1]) <= band_height / 2 + 1e-12)
 
 
-def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
-    """Run the gap test of a scene into out_dir; return the summary (raises SolverStopped)."""
+def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
+              restart: bool = False) -> dict:
+    """Run the gap test of a scene into out_dir; return the summary.
+
+    With ``restart``, continue from the checkpoint in out_dir (the last converged step of
+    an earlier run of the same scene on as many ranks): curve.csv is continued, the
+    fields go on in fields_restart<step>.xdmf.
+    """
     wall0 = time.perf_counter()
-    out = prepare_directory(out_dir, comm)
+    out = Path(out_dir)
+    ckpt = checkpoint.read(out, scene, comm) if restart else None
+    out = prepare_directory(out_dir, comm, keep=restart)
     gt = GapTest(scene, comm)
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
     H0 = scene["geometry"]["thickness"]
     C0 = scene["geometry"]["notch_length"]
-    writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"])
     state = dict(step=0, work=0.0, P_max=0.0, P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
-                 P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None, saved=None)
+                 P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None,
+                 ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0)
+    saved = {}  # the previous step's state, to write the fields at P_max
     # energy on the equilibrium states (damage fixed within a step): external work of
     # grip and clips, stored energy, dissipation at the damage updates between Newton solves
     energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy() * H0,
                   side_force=0.0, travel=0.0, P_start=0.0, stored_start=0.0)
+    if ckpt is not None:
+        checkpoint.restore(ckpt, gt, state, energy, saved)
+    else:
+        checkpoint.write_scene(out, scene, comm)
+    writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"],
+                          continue_at=state["step"] if ckpt is not None else None)
     sxx = load["sigma_xx"]
     rows = []
+
+    def save_checkpoint():
+        checkpoint.write(out, gt, state, energy, saved)
 
     def predict(ratio):
         """IMPL-EX predictor, and the energy of the last converged state under it."""
@@ -244,19 +263,20 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
             state["P_d"] = state["P_prev"]
         if P > state["P_max"]:
             state["P_max"], state["step_Pmax"] = P, n
-        elif state["step_Pmax"] == n - 1 and state["saved"] is not None:
+        elif state["step_Pmax"] == n - 1 and saved:
             # the previous step was the peak so far: write its fields (a stage of Fig. 6/7)
-            w_now, k_now = p.w.x.array.copy(), p.kappa_old.x.array.copy() \
-                if p.has_history else None
-            p.w.x.array[:] = state["saved"][0]
+            w_now = p.w.x.array.copy()
+            k_now = p.kappa_old.x.array.copy() if p.has_history else None
+            p.w.x.array[:] = saved["w"]
             if p.has_history:
-                p.kappa_old.x.array[:] = state["saved"][1]
+                p.kappa_old.x.array[:] = saved["kappa"]
             writer.fields(float(n - 1))
             p.w.x.array[:] = w_now
             if p.has_history:
                 p.kappa_old.x.array[:] = k_now
-        state["saved"] = (p.w.x.array.copy(),
-                          p.kappa_old.x.array.copy() if p.has_history else None)
+        saved["w"] = p.w.x.array.copy()
+        if p.has_history:
+            saved["kappa"] = p.kappa_old.x.array.copy()
         if stage or n % writer.every == 0:
             writer.fields(float(n))
         state["P_prev"], state["lam_prev"] = P, s.lam
@@ -284,7 +304,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
         # phase 1: sigma_xx ramp, grips held
         if load["sigma_xx"]:
             n = load["ramp_steps"]
-            for i in range(1, n + 1):
+            for i in range(state["ramp_done"] + 1, n + 1):
                 gt.sigma_scale.value = i / n
                 predict(0.0)
                 res = s.solve(0.0, "grip")
@@ -294,7 +314,9 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None) -> dict:
                                         f"({res.reason} at {100 * i / n:.0f}% of the ramp)")
                 p.update()
                 commit("ramp", res, 0.0, 0)
-        reason = _opening_phase(gt, scene, commit, predict, state)
+                state["ramp_done"] = i
+                save_checkpoint()
+        reason = _opening_phase(gt, scene, commit, predict, state, save_checkpoint)
         completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
@@ -318,14 +340,16 @@ def _balance(energy) -> float:
     return abs(ext - energy["stored"] - energy["dissipated"]) / abs(ext)
 
 
-def _opening_phase(gt: GapTest, scene, commit, predict, state) -> str:
+def _opening_phase(gt: GapTest, scene, commit, predict, state, save_checkpoint) -> str:
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
     mode = "opening" if sol["control"] == "crack_opening" else "grip"
-    tau = s.opening() if mode == "opening" else s.lam
-    dtau, dtau_prev = sol["initial_step"], None
+    if state["tau"] is None:  # a fresh start (a restart brings its controller state)
+        state["tau"] = s.opening() if mode == "opening" else s.lam
+        state["dtau"] = sol["initial_step"]
+    tau, dtau, dtau_prev = state["tau"], state["dtau"], state["dtau_prev"]
     tol = sol["damage_tolerance"]
-    for _ in range(sol["max_steps"]):
+    while state["opening_steps"] < sol["max_steps"]:
         w0 = p.w.x.array.copy()
         lam0 = s.lam
         cuts, err_cut = 0, math.inf
@@ -355,6 +379,9 @@ def _opening_phase(gt: GapTest, scene, commit, predict, state) -> str:
         dtau_prev = dtau
         grow = 2.0 if err == 0 else min(2.0, max(0.5, 0.9 * tol / err))
         dtau = min(sol["max_step"], dtau * grow)
+        state.update(tau=tau, dtau=dtau, dtau_prev=dtau_prev,
+                     opening_steps=state["opening_steps"] + 1)
+        save_checkpoint()
         if state["P_max"] > 0 and state["step_Pmax"] < state["step"] and \
                 P < sol["stop_force_fraction"] * state["P_max"] and \
                 state["first_rupture"] is not None:

@@ -27,8 +27,11 @@ CURVE_COLUMNS = [
 ]
 
 
-def prepare_directory(path, comm) -> Path:
-    """Create the output directory (rank 0) or raise InputError naming it."""
+def prepare_directory(path, comm, keep: bool = False) -> Path:
+    """Create the output directory (rank 0) or raise InputError naming it.
+
+    Results of an earlier run are removed unless ``keep`` (a restart continues them).
+    """
     path = Path(path)
     err = None
     if comm.rank == 0:
@@ -37,8 +40,13 @@ def prepare_directory(path, comm) -> Path:
             probe = path / ".write-test"
             probe.write_text("")
             probe.unlink()
-            for stale in ("curve.csv", "summary.json", "fields.xdmf", "fields.h5"):
-                (path / stale).unlink(missing_ok=True)
+            if not keep:
+                for stale in ("curve.csv", "summary.json", "fields.xdmf", "fields.h5"):
+                    (path / stale).unlink(missing_ok=True)
+                for stale in path.glob("fields_restart*"):
+                    stale.unlink()
+                for stale in path.glob("checkpoint/*"):
+                    stale.unlink()
         except OSError as e:
             err = e.strerror or str(e)
     err = comm.bcast(err, root=0)
@@ -50,20 +58,30 @@ def prepare_directory(path, comm) -> Path:
 class ResultWriter:
     """Writes the curve, the summary and the fields of one run."""
 
-    def __init__(self, directory, problem, fields: bool = True, every: int = 10):
+    def __init__(self, directory, problem, fields: bool = True, every: int = 10,
+                 continue_at: int | None = None):
+        """``continue_at``: keep the first that many rows of curve.csv and append (restart);
+        the fields then go to fields_restart<step>.xdmf."""
         self.dir = Path(directory)
         self.p, self.comm = problem, problem.mesh.comm
         self.every = every
         self._csv = None
         if self.comm.rank == 0:
-            self._fh = open(self.dir / "curve.csv", "w", newline="")
-            self._csv = csv.writer(self._fh)
-            self._csv.writerow(CURVE_COLUMNS)
+            if continue_at is None:
+                self._fh = open(self.dir / "curve.csv", "w", newline="")
+                self._csv = csv.writer(self._fh)
+                self._csv.writerow(CURVE_COLUMNS)
+            else:
+                lines = (self.dir / "curve.csv").read_text().splitlines(keepends=True)
+                self._fh = open(self.dir / "curve.csv", "w", newline="")
+                self._fh.writelines(lines[:continue_at + 1])
+                self._csv = csv.writer(self._fh)
             self._fh.flush()
         self.xdmf = None
         if fields:
             msh = problem.mesh
-            self.xdmf = XDMFFile(msh.comm, str(self.dir / "fields.xdmf"), "w")
+            name = "fields.xdmf" if continue_at is None else f"fields_restart{continue_at}.xdmf"
+            self.xdmf = XDMFFile(msh.comm, str(self.dir / name), "w")
             self.xdmf.write_mesh(msh)
             V0 = compat.scalar_space(msh, "DG", 0)
             self._dg0 = [fem.Function(V0, name=n) for n in problem.OUTPUT_NAMES]

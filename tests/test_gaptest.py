@@ -72,6 +72,11 @@ BAD = [
     ("[parameters.matrix]\nnu = 0.7\n", "matrix.nu"),
     ("[model]\nstrain = \"log\"\n", "model.strain"),
     ("[mesh]\nband_size = 6.0e-3\nfar_size = 8.0e-3\n", "mesh.band_size"),
+    ("[mesh]\nfile = \"corrupt.msh\"\n", "mesh.file"),
+    ("[parameters.matrix]\neps_mc = 0.8\neps_mf = 0.7\n", "matrix.eps_mc"),
+    ("[loading]\nsigma_xx = \"2 * 384e3\"\n", "loading.sigma_xx"),  # data, not code
+    ("[geometry]\nnotch_length = 0.05\nwidth = 0.05\n", "geometry.notch_length"),
+    ("[solver]\nrtol = 0\n", "solver.rtol"),
 ]
 
 
@@ -80,6 +85,7 @@ BAD = [
 def test_bad_input_exits_2_with_one_line(tmp_path, text, key):
     scene = tmp_path / "bad.toml"
     scene.write_text(text)
+    (tmp_path / "corrupt.msh").write_bytes(b"$MeshFormat\n4.1 0 8\ngarbage\x00\x01\n")
     out = tmp_path / "out"
     r = subprocess.run(CLI + ["run", str(scene), "--out", str(out), "--quiet"],
                        capture_output=True, text=True, timeout=300)
@@ -122,3 +128,42 @@ def test_crack_band_makes_G_f_mesh_objective(tmp_path):
         assert s["completed"]
         G.append(s["G_f_J_m2"])
     assert G[1] == pytest.approx(G[0], rel=0.05)
+
+
+@pytest.mark.serial
+def test_unwritable_output_directory_exits_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    r = subprocess.run(CLI + ["run", str(QUICK), "--out", str(blocker / "out"), "--quiet"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "output.directory" in r.stderr and str(blocker / "out") in r.stderr
+
+
+@pytest.mark.serial
+def test_restart_reproduces_the_uninterrupted_curve(tmp_path):
+    """Stop after 20 opening steps (exit 3), restart: the curve of one uninterrupted run."""
+    base = CLI + ["run", str(QUICK), "--quiet", "--set", "loading.sigma_xx=384e3"]
+    r = subprocess.run(base + ["--out", str(tmp_path / "a"), "--set", "solver.max_steps=20"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 3, r.stderr
+    first = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert not first["completed"] and first["n_steps"] == 23  # 3 ramp + 20 opening
+    r = subprocess.run(base + ["--restart", str(tmp_path / "a")], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run(base + ["--out", str(tmp_path / "b")], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+
+    def rows(d):  # every column but wall_s
+        return [ln.rsplit(",", 1)[0] for ln in (d / "curve.csv").read_text().splitlines()]
+    a, b = rows(tmp_path / "a"), rows(tmp_path / "b")
+    assert len(a) > 24 and a == b
+    sa = json.loads((tmp_path / "a" / "summary.json").read_text())
+    sb = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert sa["G_f_J_m2"] == sb["G_f_J_m2"] and sa["n_newton"] == sb["n_newton"]
+    # a different scene may not continue the checkpoint
+    r = subprocess.run(base + ["--restart", str(tmp_path / "a"), "--set",
+                               "geometry.thickness=2e-3"], capture_output=True, text=True)
+    assert r.returncode == 2 and "geometry" in r.stderr and len(r.stderr.splitlines()) == 1

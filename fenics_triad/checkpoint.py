@@ -1,0 +1,89 @@
+"""Checkpoints of a gap-test run: the last converged step, for ``--restart``.
+
+Each rank writes its part (state, history, grip displacement, controller and bookkeeping)
+to ``DIR/checkpoint/rank<r>.npz`` after every converged step, atomically; rank 0 keeps the
+scene in ``DIR/checkpoint/scene.json``. A restart needs the same scene (solver and output
+keys may change) and the same number of ranks, since the arrays follow the partition.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["read", "restore", "write", "write_scene"]
+
+_FREE = ("solver", "output")  # sections a restart may change
+
+
+def _dir(out: Path) -> Path:
+    return Path(out) / "checkpoint"
+
+
+def _comparable(scene: dict) -> dict:
+    return json.loads(json.dumps({k: v for k, v in scene.items()
+                                  if k not in _FREE and k != "source"}, default=str))
+
+
+def write_scene(out: Path, scene: dict, comm) -> None:
+    if comm.rank == 0:
+        _dir(out).mkdir(exist_ok=True)
+        (_dir(out) / "scene.json").write_text(json.dumps(_comparable(scene), indent=1))
+    comm.Barrier()
+
+
+def write(out: Path, gt, state: dict, energy: dict, saved: dict) -> None:
+    p, s = gt.problem, gt.solver
+    arrays = dict(w=p.w.x.array, lam=np.array(s.lam), sigma_scale=np.array(
+        float(gt.sigma_scale.value)), ranks=np.array(gt.comm.size))
+    if p.has_history:
+        arrays.update(kappa_old=p.kappa_old.x.array, kappa_prev=p.kappa_prev.x.array,
+                      kappa_trial=p.kappa_trial.x.array)
+    arrays.update({f"saved_{k}": v for k, v in saved.items()})
+    meta = json.dumps(dict(state=state, energy=energy))
+    path = _dir(out) / f"rank{gt.comm.rank}.npz"
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, meta=np.array(meta), **arrays)
+    tmp.replace(path)
+
+
+def read(out: Path, scene: dict, comm) -> dict:
+    """Load this rank's checkpoint or raise InputError naming what does not fit."""
+    d = _dir(out)
+    try:
+        saved_scene = json.loads((d / "scene.json").read_text())
+        data = dict(np.load(d / f"rank{comm.rank}.npz"))
+    except (OSError, ValueError) as e:
+        raise InputError("--restart", f"no readable checkpoint ({e})", str(out)) from None
+    if int(data["ranks"]) != comm.size:
+        raise InputError("--restart", f"checkpoint written by {int(data['ranks'])} ranks, "
+                         f"this run has {comm.size}", str(out))
+    if saved_scene != _comparable(scene):
+        diff = sorted(f"{k}" for k in set(saved_scene) | set(_comparable(scene))
+                      if saved_scene.get(k) != _comparable(scene).get(k))
+        raise InputError("--restart", f"the scene differs from the checkpoint's in {diff} "
+                         f"(only {list(_FREE)} may change)", str(out))
+    return data
+
+
+def restore(data: dict, gt, state: dict, energy: dict, saved: dict) -> None:
+    p, s = gt.problem, gt.solver
+    if data["w"].shape != p.w.x.array.shape:
+        raise InputError("--restart", "the checkpoint's mesh partition differs", None)
+    p.w.x.array[:] = data["w"]
+    s.lam = float(data["lam"])
+    gt.sigma_scale.value = float(data["sigma_scale"])
+    if p.has_history:
+        p.kappa_old.x.array[:] = data["kappa_old"]
+        p.kappa_prev.x.array[:] = data["kappa_prev"]
+        p.kappa_trial.x.array[:] = data["kappa_trial"]
+    for k in ("w", "kappa"):
+        if f"saved_{k}" in data:
+            saved[k] = data[f"saved_{k}"]
+    meta = json.loads(str(data["meta"]))
+    state.update(meta["state"])
+    energy.update(meta["energy"])
