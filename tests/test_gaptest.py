@@ -42,6 +42,45 @@ def test_quick_scene_runs_to_separation(tmp_path_factory):
     assert s["W_J"] == pytest.approx(W, rel=1e-6)
     assert s["G_f_J_m2"] == pytest.approx(W / (0.016 * 1.5e-3), rel=1e-6)
     assert (out / "fields.xdmf").exists() and (out / "summary.json").exists()
+    if MPI.COMM_WORLD.rank == 0:
+        _check_fields(out, s, c)
+
+
+def _check_fields(out, s, curve):
+    """fields.xdmf read back: named fields with units, times = steps incl. the stages."""
+    import xml.etree.ElementTree as ET
+
+    import h5py
+
+    root = ET.parse(out / "fields.xdmf").getroot()
+    times, paths = {}, {}
+    for grid in root.iter("Grid"):
+        t, attr = grid.find("Time"), grid.find("Attribute")
+        if t is None or attr is None:
+            continue
+        name = attr.get("Name")
+        times.setdefault(name, []).append(float(t.get("Value")))
+        paths.setdefault(name, []).append(attr.find("DataItem").text.strip())
+    assert set(times) == {"displacement_m", "omega_matrix", "omega_yarn_max",
+                          "omega_yarn_mean", "sigma_xx_Pa", "sigma_yy_Pa"}
+    steps = times["displacement_m"]
+    assert all(times[k] == steps for k in times) and steps == sorted(steps)
+    for stage in ("step_first_matrix_damage", "step_first_yarn_rupture", "step_P_max",
+                  "n_steps"):
+        assert float(s[stage]) in steps, stage
+    with h5py.File(out / "fields.h5", "r") as h5:
+        def data(name, k):
+            return np.asarray(h5[paths[name][k].split(":", 1)[1]])
+        u = data("displacement_m", -1)
+        x = np.asarray(h5["/Mesh/mesh/geometry"])
+        # bottom grip fixed, top grip at the last step's displacement
+        top, bottom = np.isclose(x[:, 1], x[:, 1].max()), np.isclose(x[:, 1], x[:, 1].min())
+        assert np.allclose(u[top, 1], curve[-1, 0], rtol=1e-9)
+        assert np.allclose(u[bottom, 1], 0.0, atol=1e-15)
+        for name in ("omega_matrix", "omega_yarn_max", "omega_yarn_mean"):
+            w = data(name, -1)
+            assert w.min() >= 0.0 and w.max() <= 1.0
+        assert data("omega_yarn_max", -1).max() >= 0.99  # separated: ruptured yarns
 
 
 @pytest.mark.serial
