@@ -49,8 +49,9 @@ def _experiment(path: Path):
     return u, P, lo, hi
 
 
-def plot_directory(directory, experiment=None) -> list[Path]:
-    """Plot every case (sub-directory with summary.json, or the directory itself)."""
+def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Path]:
+    """Plot every case (sub-directory with summary.json, or the directory itself); with
+    ``pictures`` and pyvista installed, also each case's field pictures."""
     import matplotlib as mpl
 
     mpl.use("Agg")
@@ -111,4 +112,13 @@ def plot_directory(directory, experiment=None) -> list[Path]:
             fig.savefig(d / f"trends.{ext}")
             written.append(d / f"trends.{ext}")
         plt.close(fig)
+    if pictures:
+        from . import pictures as pics
+
+        if pics.available():
+            for c in cases:
+                if (c / "fields.h5").is_file():
+                    written += pics.render_in_subprocess(c)
+        else:
+            print("plot: pyvista is not installed: field pictures skipped")
     return written

@@ -34,3 +34,10 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ] || ! [ -x .venv/bin/feni
     --disable-pip-version-check --no-build-isolation -e ".[test]"
   touch "$stamp"
 fi
+# Field pictures need pyvista (VTK wheels render off-screen without X). Optional: where
+# PyPI is not reachable the pictures are skipped, with a message, and nothing else changes.
+if ! .venv/bin/python -c "import pyvista" 2>/dev/null; then
+  PIP_CONSTRAINT="$here/.venv/constraints.txt" .venv/bin/python -m pip install -q \
+    --disable-pip-version-check "pyvista>=0.43" 2>/dev/null \
+    || echo "setup: pyvista could not be installed (no PyPI?): field pictures skipped"
+fi

@@ -7,7 +7,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from fenics_triad.pictures import available as pictures_available
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
@@ -50,5 +53,32 @@ def test_sweep_leaves_plots_beside_the_results(tmp_path):
     for name in ("force_displacement", "trends"):
         for ext in ("png", "pdf"):
             assert (out / f"{name}.{ext}").stat().st_size > 5000
+    if pictures_available():
+        assert len(list(out.glob("sigma_xx_*/pictures/*.png"))) == 8
     rows = (out / "sweep.csv").read_text().splitlines()
     assert len(rows) == 3
+
+
+@pytest.mark.serial
+def test_field_pictures_render_headless(tmp_path):
+    pytest.importorskip("pyvista", reason="pyvista not installed (no PyPI): pictures skipped")
+    from fenics_triad.gaptest import run_scene
+    from fenics_triad.pictures import render_in_subprocess
+    from fenics_triad.scene import load_scene
+
+    s = run_scene(load_scene(ROOT / "demos" / "gap_test_quick.toml"), tmp_path)
+    env_display = os.environ.pop("DISPLAY", None)  # headless, as in CI
+    try:
+        files = render_in_subprocess(tmp_path)
+    finally:
+        if env_display is not None:
+            os.environ["DISPLAY"] = env_display
+    names = sorted(f.name for f in files)
+    assert names == sorted(["first_matrix_damage.png", "first_yarn_rupture.png", "P_max.png",
+                            "end.png"])
+    from PIL import Image
+
+    for f in files:
+        img = np.asarray(Image.open(f).convert("L"), dtype=float)
+        assert img.shape[0] > 500 and img.std() > 10  # not blank
+    assert s["completed"]
