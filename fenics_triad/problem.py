@@ -23,6 +23,7 @@ from dolfinx import fem
 
 from . import compat
 from .constitutive import TriadComposite
+from .elasticity import isotropic_stress
 from .kinematics import deformation_gradient, strain
 
 __all__ = ["TriadProblem", "crack_band_ratio"]
@@ -41,6 +42,26 @@ def crack_band_ratio(msh, h_ref: float, band_cells=None):
     hb = h[band_cells] if band_cells is not None else h
     h_band = msh.comm.allreduce(float(hb.max()) if hb.size else 0.0, op=MPI.MAX)
     return r, h_band
+
+
+def _broken(damage, cap):
+    """UFL condition: every damage mechanism present is at the cap (None: never)."""
+    om, omu = damage
+    vals = ([om] if om is not None else []) + [o for o in omu if o is not None]
+    if om is None or len(vals) < 1 + len(omu):  # an undamageable part never breaks
+        return None
+    low = vals[0]
+    for o in vals[1:]:
+        low = ufl.min_value(low, o)
+    return ufl.ge(low, cap)
+
+
+def _linear_strain(u, e33=None):
+    """sym(grad u), 3 x 3 (plane stress: e33 as its 33 component)."""
+    if e33 is None:
+        return ufl.sym(ufl.grad(u))
+    G = ufl.sym(ufl.grad(u))
+    return ufl.as_matrix([[G[0, 0], G[0, 1], 0], [G[1, 0], G[1, 1], 0], [0, 0, e33]])
 
 
 class TriadProblem:
@@ -103,6 +124,9 @@ class TriadProblem:
             cap = damage_cap
             dmg_t = (None if dmg[0] is None else ufl.min_value(dmg[0], cap),
                      [None if o is None else ufl.min_value(o, cap) for o in dmg[1]])
+            broken = _broken(dmg_t, cap)
+            if scheme == "implex" and broken is not None:  # keeps its history (see below)
+                kappa_impl = ufl.conditional(broken, self.kappa_trial, kappa_impl)
             self._kappa_expr = compat.expression(kappa_impl, self.q_points)
             om, omu = model.damage(self._kappa_eval, r)
             self._damage_expr = compat.expression(
@@ -118,21 +142,44 @@ class TriadProblem:
         self.T = model.stress(self.H, dmg_t)
         dw = ufl.TestFunction(self.W)
         dH = ufl.derivative(self.H, self.w, dw)
-        self.R_internal = ufl.inner(self.T, dH) * self.dx
+        work = ufl.inner(self.T, dH)
+        # IMPL-EX: a point where every mechanism is at the cap is broken. It carries a
+        # residual stiffness on the linear strain instead of the damaged law on H: its
+        # finite-strain kinematics would be evaluated on cells that neighbours crush or
+        # invert (NaN for Hencky), though they carry nothing.
+        self.broken = _broken(dmg_t, damage_cap) if (scheme == "implex" and nh) else None
+        if self.broken is not None:
+            eps = _linear_strain(u, e33)
+            # PDMS alone as the residual material: a small form, and enough to keep the
+            # broken points' dofs regular
+            T_res = (1 - damage_cap) * isotropic_stress(model.params.matrix, eps)
+            work = ufl.conditional(self.broken, ufl.inner(T_res, ufl.derivative(eps, self.w, dw)),
+                                   work)
+            self._T_res, self._eps = T_res, eps
+        self.R_internal = work * self.dx
         R = self.R_internal
         if external is not None:
             R = R - external(v)
         J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
         # stored energy per unit thickness (J/m), only where a potential exists
-        self.stored_energy_form = (compat.form(0.5 * ufl.inner(self.T, self.H) * self.dx)
-                                   if model.has_potential else None)
+        psi = self._where_intact(0.5 * ufl.inner(self.T, self.H),
+                                 lambda: 0.5 * ufl.inner(self._T_res, self._eps))
+        self.stored_energy_form = (compat.form(psi * self.dx) if model.has_potential
+                                   else None)
         self.residual = compat.form(R)
         self.jacobian = compat.form(J)
         self.jacobian_lifting = compat.form(ufl.action(J, self.g))
         self._output_expr = self._build_output_expr()
         F2 = self.F
-        self._jacobian_expr = compat.expression(F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0]
-                                                if self.plane else ufl.det(F2), self.q_points)
+        detF = F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0] if self.plane else ufl.det(F2)
+        self._jacobian_expr = compat.expression(self._where_intact(detF, lambda: 1.0),
+                                                self.q_points)
+
+    def _where_intact(self, value, broken_value):
+        """value at intact points, broken_value() at broken ones (no switch: value)."""
+        if self.broken is None:
+            return value
+        return ufl.conditional(self.broken, broken_value(), value)
 
     # -- history ---------------------------------------------------------------------
     @property
@@ -198,10 +245,14 @@ class TriadProblem:
         return ufl.as_tensor(self.T[i, j] * dHdF[i, j, k, l], (k, l))
 
     def cauchy_stress(self):
-        """Cauchy stress sigma = P F^T / det F."""
+        """Cauchy stress sigma = P F^T / det F (broken points: their residual stress)."""
         if self.measure == "small":
             return self.T
-        return self.first_piola() * self.F.T / ufl.det(self.F)
+        sigma = self.first_piola() * self.F.T / ufl.det(self.F)
+        if self.broken is None:
+            return sigma
+        return ufl.as_tensor([[ufl.conditional(self.broken, self._T_res[i, j], sigma[i, j])
+                               for j in range(3)] for i in range(3)])
 
     def _build_output_expr(self):
         m = self.model
