@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import ufl
 
 from . import damage as dmg
@@ -35,23 +36,33 @@ class Effects:
         return self.matrix_damage or self.yarn_axial_damage or self.yarn_transverse_damage
 
 
-def _vec(a):
-    return ufl.as_vector([float(x) for x in a])
+def _contract(H, A):
+    """sum_ij A_ij H_ij for a numeric 3 x 3 A, as a scalar sum (zero terms left out).
+
+    Scalar sums with float coefficients keep FFCx's expression graph small: with UFL
+    tensors (outer, dot) the JIT of 16 triads spends most of its time numbering values.
+    """
+    terms = [float(A[i, j]) * H[i, j] for i in range(3) for j in range(3)
+             if abs(A[i, j]) > 1e-14]
+    return sum(terms[1:], terms[0]) if terms else ufl.as_ufl(0.0)
 
 
 def triad_projections(H, n, m, l):
     """Eqs. (4)-(9): strain components of H in the triad frame (n, m, l).
 
+    Args:
+        H: 3 x 3 UFL strain; n, m, l: the frame as numeric 3-vectors.
+
     Returns:
         (eps_N, eps_M, eps_L, eps_MN, eps_ML, eps_LN), tensorial shears.
     """
-    eps_N = ufl.dot(n, H * n)
-    eps_M = ufl.dot(m, H * m)
-    eps_L = ufl.dot(l, H * l)
-    eps_MN = 0.5 * (ufl.dot(n, H * m) + ufl.dot(m, H * n))
-    eps_ML = 0.5 * (ufl.dot(m, H * l) + ufl.dot(l, H * m))
-    eps_LN = 0.5 * (ufl.dot(n, H * l) + ufl.dot(l, H * n))
-    return eps_N, eps_M, eps_L, eps_MN, eps_ML, eps_LN
+    n, m, l = (np.asarray(v, dtype=float) for v in (n, m, l))
+
+    def sym(a, b):
+        return 0.5 * (np.outer(a, b) + np.outer(b, a))
+    return (_contract(H, np.outer(n, n)), _contract(H, np.outer(m, m)),
+            _contract(H, np.outer(l, l)), _contract(H, sym(n, m)), _contract(H, sym(m, l)),
+            _contract(H, sym(n, l)))
 
 
 def geometric_switch(eps_N, eps_sw: float):
@@ -68,12 +79,17 @@ def _local_stress(C: LocalStiffness, e):
 
 
 def _to_global(s, n, m, l):
-    """sigma = sum sigma'_ab e_a (x) e_b for the local components s."""
-    o = ufl.outer
-    return (
-        s[0] * o(n, n) + s[1] * o(m, m) + s[2] * o(l, l)
-        + s[3] * (o(n, m) + o(m, n)) + s[4] * (o(m, l) + o(l, m)) + s[5] * (o(n, l) + o(l, n))
-    )
+    """sigma = sum sigma'_ab e_a (x) e_b for the local components s (numeric frame)."""
+    o = np.outer
+    basis = [o(n, n), o(m, m), o(l, l), o(n, m) + o(m, n), o(m, l) + o(l, m), o(n, l) + o(l, n)]
+    rows = []
+    for i in range(3):
+        row = []
+        for j in range(3):
+            terms = [float(B[i, j]) * s[a] for a, B in enumerate(basis) if abs(B[i, j]) > 1e-14]
+            row.append(sum(terms[1:], terms[0]) if terms else 0.0)
+        rows.append(row)
+    return ufl.as_matrix(rows)
 
 
 class TriadComposite:
@@ -95,7 +111,7 @@ class TriadComposite:
         self._C_yar = transversely_isotropic(self.params.yarn)
         self._C_geo = transversely_isotropic(self.params.yarn_geometric)
         t = self.triads
-        self._frames = [(_vec(t.n[k]), _vec(t.m[k]), _vec(t.l[k])) for k in range(len(t))]
+        self._frames = [(t.n[k], t.m[k], t.l[k]) for k in range(len(t))]
 
     @property
     def has_potential(self) -> bool:

@@ -1,0 +1,58 @@
+"""Cold JIT time and form size per effect set (each on an empty cache).
+
+    python benchmarks/jit_cost.py [SCENE]
+
+Prints one JSON object: for each effect set the seconds to build the problem's forms and
+Expressions on a cold cache, the UFL node count of the residual integrand, and the
+length of the history vector (0: no Quadrature history at all).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+from ufl.corealg.traversal import unique_pre_traversal
+
+from fenics_triad import compat
+from fenics_triad.gaptest import GapTest
+from fenics_triad.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+SETS = {
+    "elastic (geometric stage only)": dict(matrix_damage=False, yarn_axial_damage=False,
+                                           yarn_transverse_damage=False),
+    "matrix damage": dict(yarn_axial_damage=False, yarn_transverse_damage=False),
+    "yarn axial damage": dict(matrix_damage=False, yarn_transverse_damage=False),
+    "full model": {},
+}
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    scene_file = argv[0] if argv else str(ROOT / "demos" / "gap_test_quick.toml")
+    comm = MPI.COMM_WORLD
+    out = {}
+    for name, flags in SETS.items():
+        over = [f"model.{k}={str(v).lower()}" for k, v in flags.items()]
+        with tempfile.TemporaryDirectory() as cache:
+            compat.JIT_OPTIONS["cache_dir"] = comm.bcast(cache, root=0)
+            t0 = time.perf_counter()
+            gt = GapTest(load_scene(scene_file, over), comm)
+            cold = time.perf_counter() - t0
+            integrand = gt.problem.R_internal.integrals()[0].integrand()
+            nodes = sum(1 for _ in unique_pre_traversal(integrand))
+            out[name] = dict(cold_jit_s=cold, jit_forms_s=gt.jit_s, residual_ufl_nodes=nodes,
+                             n_history=gt.model.n_history)
+            gt.solver.destroy()
+    if comm.rank == 0:
+        print(json.dumps(dict(scene=scene_file, effect_sets=out), indent=1))
+
+
+if __name__ == "__main__":
+    main()
