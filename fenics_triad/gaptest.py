@@ -61,6 +61,8 @@ class GapTest:
         self.mesh, self.facets = msh, facets
         self.h_ref = m["h_ref"] or g["stitch_width"]
         triads = plain_jersey(g["stitch_width"], g["stitch_height"])
+        if m["triad_count"] != len(triads):  # fewer triads, merged by weight (cheaper forms)
+            triads = triads.merged(m["triad_count"])
         self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True)
         ratio = None
         if m["crack_band"] and self.model.effects.any_damage:

@@ -49,6 +49,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "yarn_axial_damage": True,
         "yarn_transverse_damage": True,
         "geometric_stage": True,
+        "triad_count": 16,  # 16 (the paper), or 8, 4, 2, 1: neighbours merged by weight
         "crack_band": True,
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
     },
@@ -161,6 +162,9 @@ def _check(s: dict, source: str) -> None:
                          source)
     if s["model"]["dimension"] not in (2, 3):
         raise InputError("model.dimension", "expected 2 or 3", source)
+    if s["model"]["triad_count"] not in (1, 2, 4, 8, 16):
+        raise InputError("model.triad_count", "expected 16, 8, 4, 2 or 1 (merged triads)",
+                         source)
     if s["model"]["degree"] not in (1, 2):
         raise InputError("model.degree", "expected 1 or 2", source)
     if not 1 <= s["model"]["quadrature_degree"] <= 8:

@@ -82,3 +82,20 @@ def test_field_pictures_render_headless(tmp_path):
         img = np.asarray(Image.open(f).convert("L"), dtype=float)
         assert img.shape[0] > 500 and img.std() > 10  # not blank
     assert s["completed"]
+
+
+@pytest.mark.serial
+def test_accuracy_cost_quick_mode(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "demos" / "accuracy_cost.py"), str(tmp_path),
+                        "--quick"], env=ENV, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    import csv
+
+    with open(tmp_path / "accuracy_cost.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4
+    finest = [row for row in rows if float(row["G_f_error"]) == 0.0]
+    assert len(finest) == 2  # one reference per group, errors measured against it
+    assert all(float(row["wall_s"]) > 0 and row["complete"] == "True" for row in rows)
+    assert (tmp_path / "pareto.png").stat().st_size > 5000
+    assert (tmp_path / "accuracy_cost.md").read_text().count("\n") == 6
