@@ -43,7 +43,9 @@ def effects_of(scene) -> Effects:
 class GapTest:
     """Mesh, model, problem and solver of one gap-test scene."""
 
-    def __init__(self, scene: dict, comm=MPI.COMM_WORLD, msh=None, facets=None):
+    def __init__(self, scene: dict, comm=MPI.COMM_WORLD, msh=None, facets=None, triads=None):
+        """``triads``: another knit's :class:`~fenics_triad.knit.Triads` (None: the
+        paper's plain jersey at the scene's stitch size)."""
         self.scene, self.comm = scene, comm
         g, m = scene["geometry"], scene["model"]
         if m["dimension"] != 2:
@@ -60,8 +62,9 @@ class GapTest:
             msh, facets = gap_test_mesh(scene, comm)
         self.mesh, self.facets = msh, facets
         self.h_ref = m["h_ref"] or g["stitch_width"]
-        triads = plain_jersey(g["stitch_width"], g["stitch_height"])
-        if m["triad_count"] != len(triads):  # fewer triads, merged by weight (cheaper forms)
+        if triads is None:
+            triads = plain_jersey(g["stitch_width"], g["stitch_height"])
+        if m["triad_count"] < len(triads):  # fewer triads, merged by weight (cheaper forms)
             triads = triads.merged(m["triad_count"])
         self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True)
         ratio = None
@@ -183,7 +186,7 @@ def _band_cells(msh, band_height):
 
 
 def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
-              restart: bool = False) -> dict:
+              restart: bool = False, triads=None) -> dict:
     """Run the gap test of a scene into out_dir; return the summary.
 
     With ``restart``, continue from the checkpoint in out_dir (the last converged step of
@@ -194,7 +197,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     out = Path(out_dir)
     ckpt = checkpoint.read(out, scene, comm) if restart else None
     out = prepare_directory(out_dir, comm, keep=restart)
-    gt = GapTest(scene, comm)
+    gt = GapTest(scene, comm, triads=triads)
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
     H0 = scene["geometry"]["thickness"]

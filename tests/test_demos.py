@@ -99,3 +99,15 @@ def test_accuracy_cost_quick_mode(tmp_path):
     assert all(float(row["wall_s"]) > 0 and row["complete"] == "True" for row in rows)
     assert (tmp_path / "pareto.png").stat().st_size > 5000
     assert (tmp_path / "accuracy_cost.md").read_text().count("\n") == 6
+
+
+@pytest.mark.serial
+def test_custom_knit_demo(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "demos" / "custom_knit.py"), str(tmp_path)],
+                       env=ENV, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (tmp_path / "rib_triads.png").stat().st_size > 10000
+    rib = json.loads((tmp_path / "rib" / "summary.json").read_text())
+    jersey = json.loads((tmp_path / "jersey" / "summary.json").read_text())
+    assert rib["completed"] and jersey["completed"]
+    assert rib["P_max_N"] != pytest.approx(jersey["P_max_N"], rel=1e-3)  # the knit matters
