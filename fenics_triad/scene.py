@@ -13,7 +13,8 @@ from typing import Any
 
 from .errors import InputError
 
-__all__ = ["ASSUMED", "DEFAULTS", "apply_override", "load_scene", "validate_scene"]
+__all__ = ["ASSUMED", "DEFAULTS", "apply_override", "load_scene", "reference_markdown",
+           "validate_scene"]
 
 DEFAULTS: dict[str, dict[str, Any]] = {
     "geometry": {
@@ -42,35 +43,35 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "model": {
         "parameters": "",  # TOML parameter file; "" = Table I (or the [parameters] table)
         "strain": "hencky",  # small | green | hencky
-        "dimension": 2,  # 2 = plane stress, 3 = solid (extruded thickness)
-        "degree": 1,  # Lagrange degree
-        "quadrature_degree": 1,
-        "matrix_damage": True,
-        "yarn_axial_damage": True,
-        "yarn_transverse_damage": True,
-        "geometric_stage": True,
+        "dimension": 2,  # 2 = plane stress (3D solids: material point only, not yet here)
+        "degree": 1,  # Lagrange degree of u (1 or 2; e33 is DG of degree - 1)
+        "quadrature_degree": 1,  # dx rule; the history lives at its points
+        "matrix_damage": True,  # eqs. (13)-(15)
+        "yarn_axial_damage": True,  # eq. (19)
+        "yarn_transverse_damage": True,  # eqs. (17), (20)
+        "geometric_stage": True,  # eqs. (10)-(11)
         "triad_count": 16,  # 16 (the paper), or 8, 4, 2, 1: neighbours merged by weight
-        "crack_band": True,
+        "crack_band": True,  # scale the softening branches by h / h_ref
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
     },
     "solver": {
         "scheme": "implex",  # implex | implicit
         "control": "crack_opening",  # crack_opening | grip
         "initial_step": 2.0e-5,  # m of the control variable
-        "min_step": 1.0e-9,
-        "max_step": 2.0e-4,
+        "min_step": 1.0e-9,  # m; a step cut below it stops the run (exit 3)
+        "max_step": 2.0e-4,  # m
         "damage_tolerance": 0.1,  # IMPL-EX: target max |omega_implicit - omega_extrapolated|
-        "rtol": 1.0e-6,
-        "atol": 1.0e-10,
-        "max_iterations": 40,
-        "max_steps": 3000,
+        "rtol": 1.0e-6,  # Newton: residual norm relative to the unconstrained one
+        "atol": 1.0e-10,  # Newton: absolute residual norm
+        "max_iterations": 40,  # Newton iterations per solve
+        "max_steps": 3000,  # steps of the opening phase
         "damage_cap": 0.999999,  # damage at most this: residual stiffness 1 - cap (Abaqus DMAX)
-        "stop_force_fraction": 0.01,
+        "stop_force_fraction": 0.01,  # separation: force below this fraction of P_max
     },
     "output": {
-        "directory": "results",
-        "fields": True,
-        "fields_every": 10,
+        "directory": "results",  # (the command line's --out wins)
+        "fields": True,  # write fields.xdmf
+        "fields_every": 10,  # steps between field frames (stages are always written)
     },
 }
 
@@ -215,3 +216,31 @@ def load_scene(path: str | Path, overrides=()) -> dict:
             scene[sec][key] = str(p if p.is_absolute() else path.parent / p)
     scene["source"] = str(path)
     return scene
+
+
+def reference_markdown() -> str:
+    """Every scene key as a markdown table: default, meaning (with unit), assumed or not.
+
+    The meanings are the comments beside ``DEFAULTS`` in this file, so the table cannot
+    drift from the code.
+    """
+    import inspect
+    import re
+
+    notes, section = {}, None
+    for line in inspect.getsource(inspect.getmodule(reference_markdown)).splitlines():
+        m = re.match(r'\s{4}"(\w+)": \{', line)
+        if m:
+            section = m.group(1)
+        m = re.match(r'\s{8}"(\w+)": .*?(?:#\s*(.*))?$', line)
+        if m and section:
+            notes[f"{section}.{m.group(1)}"] = (m.group(2) or "").strip().replace("|", "\\|")
+    rows = ["| key | default | meaning | assumed |", "|---|---|---|---|"]
+    for section, table in DEFAULTS.items():
+        for key, value in table.items():
+            name = f"{section}.{key}"
+            shown = f'"{value}"' if isinstance(value, str) else str(value).lower() \
+                if isinstance(value, bool) else repr(value)
+            rows.append(f"| `{name}` | {shown} | {notes.get(name, '')} | "
+                        f"{'yes' if name in ASSUMED else ''} |")
+    return "\n".join(rows)

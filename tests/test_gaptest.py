@@ -157,16 +157,16 @@ def test_energy_balance_before_damage(tmp_path_factory):
 
 
 @pytest.mark.serial
-@pytest.mark.xfail(strict=True, reason="G_f changes 17% from h_ref/2 to h_ref/4 (README)")
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
-    """G_f within 5% when the band is refined 2x (h_ref/2 -> h_ref/4)."""
-    G = []
-    for b in (2e-3, 1e-3):
-        s = run_scene(load_scene(QUICK, [f"mesh.band_size={b}"]), tmp_path / f"b{b}",
-                      MPI.COMM_SELF)
-        assert s["completed"]
-        G.append(s["G_f_J_m2"])
-    assert G[1] == pytest.approx(G[0], rel=0.05)
+    """Reference scene: G_f (and P_max) within 5% when the band is refined 2x, h_ref/2 ->
+    h_ref/4 (4x, h_ref/8, is in demos/accuracy_cost.py: too long for CI)."""
+    ref = ROOT / "demos" / "gap_test.toml"
+    s = [run_scene(load_scene(ref, [f"mesh.band_size={b}"]), tmp_path / f"b{b}", MPI.COMM_SELF)
+         for b in (2e-3, 1e-3)]
+    assert all(x["completed"] for x in s)
+    assert s[1]["n_dofs"] > 2 * s[0]["n_dofs"]
+    assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.05)
+    assert s[1]["P_max_N"] == pytest.approx(s[0]["P_max_N"], rel=0.05)
 
 
 @pytest.mark.serial

@@ -56,3 +56,16 @@ def test_R1_jump_is_reported():
 def test_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         Parameters().matrix.E = 1.0
+
+
+def test_readme_scene_reference_is_current():
+    """README's scene table is the one generated from scene.py (keys, defaults, notes)."""
+    from pathlib import Path
+
+    from fenics_triad.scene import DEFAULTS, reference_markdown
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = reference_markdown()
+    assert table in text
+    assert table.count("\n") == 1 + sum(len(t) for t in DEFAULTS.values())
+    assert all(row.split("|")[3].strip() for row in table.splitlines()[2:])  # every key noted
