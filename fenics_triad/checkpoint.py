@@ -81,9 +81,9 @@ def restore(data: dict, gt, state: dict, energy: dict, saved: dict) -> None:
         p.kappa_old.x.array[:] = data["kappa_old"]
         p.kappa_prev.x.array[:] = data["kappa_prev"]
         p.kappa_trial.x.array[:] = data["kappa_trial"]
-    for k in ("w", "kappa"):
-        if f"saved_{k}" in data:
-            saved[k] = data[f"saved_{k}"]
+    for k, v in data.items():
+        if k.startswith("saved_"):
+            saved[k[len("saved_"):]] = v
     meta = json.loads(str(data["meta"]))
     state.update(meta["state"])
     energy.update(meta["energy"])
