@@ -158,3 +158,19 @@ def test_parallel_cold_jit_does_not_fail(tmp_path):
     a, b = ([ln.rsplit(",", 1)[0] for ln in (tmp_path / f"r{i}" / "curve.csv").read_text()
              .splitlines()] for i in range(2))  # all but wall_s
     assert len(a) == 3 and a == b
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size != 2, reason="needs mpirun -n 2")
+def test_partition_boundary_runs_through_the_crack_band():
+    """On 2 ranks each rank owns part of the band, so the 2-rank curve test
+    (test_gaptest) checks the crack band across a partition boundary."""
+    from fenics_triad.gaptest import GapTest, _band_cells
+
+    scene = load_scene(QUICK)
+    gt = GapTest(scene)
+    cells = _band_cells(gt.mesh, scene["mesh"]["band_height"])
+    n_owned = gt.mesh.topology.index_map(2).size_local
+    owned = int(np.count_nonzero(cells < n_owned))
+    counts = MPI.COMM_WORLD.allgather(owned)
+    assert min(counts) > 0.2 * sum(counts)  # both ranks hold a real share of the band
+    gt.solver.destroy()
