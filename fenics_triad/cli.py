@@ -11,6 +11,7 @@ import csv
 import logging
 import signal
 import sys
+import time
 from pathlib import Path
 
 from .errors import InputError, SolverStopped
@@ -74,7 +75,12 @@ def cmd_sweep(a) -> int:
                          f"{a.sigma_xx!r}") from None
     out = Path(a.out)
     rows, stopped = [], []
-    for v in values:
+    t0 = time.perf_counter()
+    for k, v in enumerate(values):
+        if k and not a.quiet and MPI.COMM_WORLD.rank == 0:
+            left = (time.perf_counter() - t0) / k * (len(values) - k)
+            print(f"sweep: case {k + 1}/{len(values)} (sigma_xx = {v:g} Pa), "
+                  f"ETA {left:.0f} s from the mean case so far", flush=True)
         case = out / f"sigma_xx_{v:g}"
         s = _run_case(a.scene, case, [*(a.set or []), f"loading.sigma_xx={v!r}"], a.quiet)
         rows.append(s)
