@@ -34,6 +34,10 @@ class StripPath:
     iterations: list
     converged: bool
     reason: str = ""
+    #: per thickness (J/m), on the equilibrium states: grip work, stored, dissipated
+    external_work: list = dataclasses.field(default_factory=list)
+    stored_energy: list = dataclasses.field(default_factory=list)
+    dissipated: list = dataclasses.field(default_factory=list)
 
 
 class Strip:
@@ -102,20 +106,32 @@ class Strip:
         p, s = self.problem, self.solver
         out = StripPath([], [], [], [], True)
         prev = None
+        W = D = 0.0
+        stored = p.stored_energy()
         for k, t in enumerate(targets):
             dt = t - (targets[k - 1] if k else 0.0)
             p.extrapolate(0.0 if prev in (None, 0.0) else dt / prev)
+            lam0, P_start, stored_start = s.lam, s.reaction(), p.stored_energy()
             res = s.solve(t, mode)
             if not res.converged:
                 out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
                 break
+            P_eq, stored_eq = s.reaction(), p.stored_energy()
             p.update()
             p.advance()
+            W += 0.5 * (P_start + P_eq) * (s.lam - lam0)
+            # dissipation: the damage updates at fixed displacement, before and after
+            stored_after = p.stored_energy()
+            D += (stored - stored_start) + (stored_eq - stored_after)
+            stored = stored_after
             prev = dt
             out.displacement.append(s.lam)
             out.force.append(s.reaction())
             out.opening.append(s.opening())
             out.iterations.append(res.iterations)
+            out.external_work.append(W)
+            out.stored_energy.append(stored)
+            out.dissipated.append(D)
         return out
 
     def destroy(self):

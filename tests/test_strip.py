@@ -85,6 +85,10 @@ def test_crack_opening_control_passes_the_snap_back(bar):
     assert np.max(np.abs(lam - lam_exact)) < 0.02 * lam_exact.max()
     i_peak = int(np.argmax(P))
     assert lam[i_peak:].min() < 0.8 * lam[i_peak]  # the grip came back: a snap-back
+    # energy balance through the snap-back: grip work = stored + dissipated (0.5%)
+    W, S, D = (np.array(x) for x in (path.external_work, path.stored_energy, path.dissipated))
+    assert D[-1] > 0.05 * W[-1]  # damage dissipated a real share
+    assert np.max(np.abs(W - S - D)) < 5e-3 * W.max()
     st.destroy()
 
     # plain Newton (implicit damage, grip control) on the same bar cannot follow it
