@@ -204,7 +204,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     C0 = scene["geometry"]["notch_length"]
     state = dict(step=0, work=0.0, P_max=0.0, P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
                  P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None,
-                 ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0)
+                 ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0,
+                 mode=None, grip_tail_step=None)
     saved = {}  # the previous step's state, to write the fields at P_max
     # energy on the equilibrium states (damage fixed within a step): external work of
     # grip and clips, stored energy, dissipation at the damage updates between Newton solves
@@ -302,7 +303,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                     scheme=sol["scheme"], control=sol["control"],
                     strain=scene["model"]["strain"], external_work_J=energy["external"],
                     stored_energy_J=energy["stored"], dissipated_J=energy["dissipated"],
-                    energy_balance_error=_balance(energy))
+                    energy_balance_error=_balance(energy),
+                    tail_under_grip_control_from_step=state["grip_tail_step"])
 
     completed, reason = False, ""
     try:
@@ -345,16 +347,25 @@ def _balance(energy) -> float:
     return abs(ext - energy["stored"] - energy["dissipated"]) / abs(ext)
 
 
+def _in_tail(state, sol) -> bool:
+    """Past the peak, yarns ruptured, and the force below solver.tail_grip_fraction P_max."""
+    return (state["first_rupture"] is not None and state["step_Pmax"] is not None
+            and state["step_Pmax"] < state["step"]
+            and state["P_prev"] < sol["tail_grip_fraction"] * state["P_max"])
+
+
 def _opening_phase(gt: GapTest, scene, commit, predict, state, save_checkpoint) -> str:
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
-    mode = "opening" if sol["control"] == "crack_opening" else "grip"
+    if state.get("mode") is None:
+        state["mode"] = "opening" if sol["control"] == "crack_opening" else "grip"
     if state["tau"] is None:  # a fresh start (a restart brings its controller state)
-        state["tau"] = s.opening() if mode == "opening" else s.lam
+        state["tau"] = s.opening() if state["mode"] == "opening" else s.lam
         state["dtau"] = sol["initial_step"]
     tau, dtau, dtau_prev = state["tau"], state["dtau"], state["dtau_prev"]
     tol = sol["damage_tolerance"]
     while state["opening_steps"] < sol["max_steps"]:
+        mode = state["mode"]
         w0 = p.w.x.array.copy()
         lam0 = s.lam
         cuts, err_cut = 0, math.inf
@@ -377,7 +388,16 @@ def _opening_phase(gt: GapTest, scene, commit, predict, state, save_checkpoint) 
             dtau *= 0.5 if res.converged else 0.25
             log.debug("step cut (%s), step %.3g", res.reason, dtau)
             if dtau < sol["min_step"]:
-                raise SolverStopped(f"step below solver.min_step at opening {tau:.4g} m "
+                if mode == "opening" and _in_tail(state, sol):
+                    # the last of the ligament: the opening gauges no longer control the
+                    # path; finish under grip control as the machine does (a drop at fixed
+                    # grip shows where the snap-back could not be followed)
+                    log.warning("tail under grip control from step %d (P = %.3g N)",
+                                state["step"], state["P_prev"])
+                    state["mode"], state["grip_tail_step"] = "grip", state["step"]
+                    mode, tau, dtau, dtau_prev = "grip", lam0, sol["initial_step"], None
+                    continue
+                raise SolverStopped(f"step below solver.min_step at {mode} {tau:.4g} m "
                                     f"({res.reason})")
         tau += dtau
         P = commit("opening", res, err, cuts)

@@ -67,6 +67,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "max_steps": 3000,  # steps of the opening phase
         "damage_cap": 0.999999,  # damage at most this: residual stiffness 1 - cap (Abaqus DMAX)
         "stop_force_fraction": 0.01,  # separation: force below this fraction of P_max
+        "tail_grip_fraction": 0.2,  # P/P_max under which stalled opening control yields to grip
     },
     "output": {
         "directory": "results",  # (the command line's --out wins)
@@ -172,6 +173,8 @@ def _check(s: dict, source: str) -> None:
         raise InputError("model.quadrature_degree", "expected 1..8", source)
     if s["loading"]["ramp_steps"] < 1 or s["solver"]["max_steps"] < 1:
         raise InputError("loading.ramp_steps", "ramp_steps and max_steps must be >= 1", source)
+    if not 0 <= s["solver"]["tail_grip_fraction"] < 1:
+        raise InputError("solver.tail_grip_fraction", "must be in [0, 1)", source)
     if not 0 < s["solver"]["damage_cap"] <= 1:
         raise InputError("solver.damage_cap", "must be in (0, 1]", source)
     if s["output"]["fields_every"] < 1:
