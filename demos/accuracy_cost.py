@@ -38,7 +38,7 @@ else:
     groups = [("band size [m]", "mesh.band_size", [2e-3, 1e-3, 5e-4], 5e-4),
               ("damage tolerance", "solver.damage_tolerance", [0.2, 0.1, 0.05], 0.05),
               ("quadrature degree", "model.quadrature_degree", [1, 2], 2),
-              ("Lagrange degree", "model.degree", [1, 2], 2),
+              ("Lagrange degree (quadrature 2)", "model.degree", [1, 2], 2),
               ("triad count", "model.triad_count", [4, 8, 16], 16),
               ("strain measure", "model.strain", ["small", "green", "hencky"], "hencky")]
 
@@ -50,16 +50,23 @@ for name, key, values, finest in groups:
         value = f'"{v}"' if isinstance(v, str) else repr(v)
         case = out / f"{key.replace('.', '_')}_{v}"
         t0 = time.perf_counter()
-        s = run_scene(load_scene(scene_file, [f"{key}={value}"]), case, comm)
+        over = [f"{key}={value}"]
+        if key == "model.degree":  # P2 needs a degree-2 rule; compare at the same rule
+            over.append("model.quadrature_degree=2")
+        s = run_scene(load_scene(scene_file, over), case, comm)
         results[v] = (s, time.perf_counter() - t0)
-    ref = results[finest][0]
+    # the finest setting that ran to separation is the reference (flagged if not finest)
+    done = [v for v in values if results[v][0]["completed"]]
+    ref_value = finest if finest in done else (done[-1] if done else None)
+    ref = results[ref_value][0] if ref_value is not None else None
     for v in values:
         s, wall = results[v]
         rows.append(dict(
             group=name, value=v, P_max_N=s["P_max_N"], G_f_J_m2=s["G_f_J_m2"],
-            P_max_error=abs(s["P_max_N"] / ref["P_max_N"] - 1),
-            G_f_error=abs(s["G_f_J_m2"] / ref["G_f_J_m2"] - 1), n_dofs=s["n_dofs"],
-            n_newton=s["n_newton"], wall_s=wall, complete=s["completed"]))
+            P_max_error=abs(s["P_max_N"] / ref["P_max_N"] - 1) if ref else float("nan"),
+            G_f_error=abs(s["G_f_J_m2"] / ref["G_f_J_m2"] - 1) if ref else float("nan"),
+            n_dofs=s["n_dofs"], n_newton=s["n_newton"], wall_s=wall,
+            complete=s["completed"], reference=v == ref_value))
 
 # The table (CSV and markdown) and the Pareto plot, written by rank 0.
 if comm.rank == 0:
@@ -71,10 +78,11 @@ if comm.rank == 0:
     lines = ["| setting | value | P_max [N] | G_f [J/m^2] | P_max err | G_f err | dofs "
              "| Newton its | wall [s] | complete |", "|" + "---|" * 10]
     for r in rows:
-        lines.append(f"| {r['group']} | {r['value']} | {r['P_max_N']:.2f} | "
-                     f"{r['G_f_J_m2']:.0f} | {100 * r['P_max_error']:.1f}% | "
-                     f"{100 * r['G_f_error']:.1f}% | {r['n_dofs']} | {r['n_newton']} | "
-                     f"{r['wall_s']:.1f} | {'yes' if r['complete'] else 'no'} |")
+        lines.append(f"| {r['group']} | {r['value']}{' (ref)' if r['reference'] else ''} | "
+                     f"{r['P_max_N']:.2f} | {r['G_f_J_m2']:.0f} | "
+                     f"{100 * r['P_max_error']:.1f}% | {100 * r['G_f_error']:.1f}% | "
+                     f"{r['n_dofs']} | {r['n_newton']} | {r['wall_s']:.1f} | "
+                     f"{'yes' if r['complete'] else 'no (partial)'} |")
     (out / "accuracy_cost.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
@@ -85,7 +93,7 @@ if comm.rank == 0:
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for k, (name, *_rest) in enumerate(groups):
-        pts = [r for r in rows if r["group"] == name and r["G_f_error"] > 0]
+        pts = [r for r in rows if r["group"] == name and r["G_f_error"] > 0 and r["complete"]]
         ax.loglog([r["wall_s"] for r in pts], [100 * r["G_f_error"] for r in pts], "o-",
                   color=f"C{k}", label=name)
         for r in pts:

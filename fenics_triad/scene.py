@@ -169,6 +169,9 @@ def _check(s: dict, source: str) -> None:
                          source)
     if s["model"]["degree"] not in (1, 2):
         raise InputError("model.degree", "expected 1 or 2", source)
+    if s["model"]["degree"] == 2 and s["model"]["quadrature_degree"] < 2:
+        raise InputError("model.quadrature_degree", "P2 needs a rule of degree >= 2 (with one "
+                         "point the DG1 e33 is not determined)", source)
     if not 1 <= s["model"]["quadrature_degree"] <= 8:
         raise InputError("model.quadrature_degree", "expected 1..8", source)
     if s["loading"]["ramp_steps"] < 1 or s["solver"]["max_steps"] < 1:

@@ -94,8 +94,9 @@ def test_accuracy_cost_quick_mode(tmp_path):
     with open(tmp_path / "accuracy_cost.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 4
-    finest = [row for row in rows if float(row["G_f_error"]) == 0.0]
+    finest = [row for row in rows if row["reference"] == "True"]
     assert len(finest) == 2  # one reference per group, errors measured against it
+    assert all(float(row["G_f_error"]) == 0.0 for row in finest)
     assert all(float(row["wall_s"]) > 0 and row["complete"] == "True" for row in rows)
     assert (tmp_path / "pareto.png").stat().st_size > 5000
     assert (tmp_path / "accuracy_cost.md").read_text().count("\n") == 6
