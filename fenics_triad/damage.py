@@ -1,9 +1,16 @@
 """Damage laws of the matrix (13)-(15) and the yarn (16)-(20) as UFL.
 
 Each law takes its driving strain (a history maximum, so damage never heals) and the
-crack-band ratio r = h / h_ref (1: the law as calibrated). The post-onset strain axis
-is stretched, eps~ = eps0 + (eps - eps0) r, so a band of width h dissipates what one of
-width h_ref does (design.md section 3); r = 1 gives the paper's law exactly.
+crack-band ratio r = h / h_ref (1: the law as calibrated). The post-onset branch of the
+stress-strain curve sigma = (1 - omega) E eps is stretched along its strain axis by 1/r,
+so a band of width h dissipates per crack area what one of width h_ref does (design.md
+section 3): with eps~ = eps0 + (eps - eps0) r,
+
+    1 - omega_band(eps) = (1 - omega(eps~)) eps~ / eps,
+
+so that (1 - omega_band(eps)) E eps = (1 - omega(eps~)) E eps~. Stretching only the
+damage law's axis (omega_band(eps) = omega(eps~)) would keep the larger strain eps in
+the stress and dissipate more the finer the band. r = 1 gives the paper's law exactly.
 """
 
 from __future__ import annotations
@@ -51,14 +58,26 @@ def _linear_ramp(eps, eps0: float, eps1: float):
     return ufl.conditional(ufl.le(eps, eps0), 0.0, ufl.conditional(ufl.ge(eps, eps1), 1.0, t))
 
 
+def _in_band(law, eps, eps0: float, r):
+    """The law of a band of ratio r: its stress-strain branch stretched by 1/r."""
+    if isinstance(r, int | float) and r == 1.0:
+        return law(eps)
+    e = band_strain(eps, eps0, r)
+    ratio = ufl.conditional(ufl.gt(eps, eps0), e / ufl.max_value(eps, eps0), 1.0)
+    return 1 - (1 - law(e)) * ratio
+
+
 def matrix_damage(eps_m, mat: Matrix, r=1.0):
     """Eq. (15): omega_m linear from eps_mc to eps_mf, driven by eps_m^+ of eq. (13)."""
-    return _linear_ramp(band_strain(eps_m, mat.eps_mc, r), mat.eps_mc, mat.eps_mf)
+    return _in_band(lambda e: _linear_ramp(e, mat.eps_mc, mat.eps_mf), eps_m, mat.eps_mc, r)
 
 
 def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0):
     """Eq. (19): two-stage axial damage omega_N of a triad, driven by eps_N (eq. 4)."""
-    e = band_strain(eps_N, law.eps_N0, r)
+    return _in_band(lambda e: _axial(e, law), eps_N, law.eps_N0, r)
+
+
+def _axial(e, law: YarnAxialDamage):
     es = ufl.max_value(e, law.eps_N0)  # keeps the inactive branches finite
     stage2 = (1 + law.R_drop) * (1 - law.eps_N0 / es)
     stage3 = 1 - law.R_1 / es * ufl.exp(-law.R_2 * (es - law.eps_N0) ** law.q)
@@ -74,7 +93,7 @@ def transverse_strain(eps_M, eps_L):
 
 def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0):
     """Eq. (20): omega_T linear from eps_T0 to eps_Tc."""
-    return _linear_ramp(band_strain(eps_T, law.eps_T0, r), law.eps_T0, law.eps_Tc)
+    return _in_band(lambda e: _linear_ramp(e, law.eps_T0, law.eps_Tc), eps_T, law.eps_T0, r)
 
 
 def yarn_damage(omega_N, omega_T):

@@ -36,11 +36,27 @@ def test_transverse_damage_breakpoints():
         [0, 0, 0.5, 1, 1], atol=1e-12)
 
 
-def test_crack_band_scales_softening():
-    m = P.matrix
-    # r = 1/4 stretches the softening 4 times: omega = 0.25 at eps_mc + (eps_mf - eps_mc)
-    w = scalar_law(lambda e: dmg.matrix_damage(e, m, 0.25), [m.eps_mf, m.eps_mc + 4 * 0.03])
-    np.testing.assert_allclose(w, [0.25, 1.0], atol=1e-9)
+@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+def test_crack_band_stretches_the_stress_strain_branch(law):
+    """r = 1/4: the band's sigma(eps) is the law's with the post-onset strain axis x 4, so
+    the post-onset energy density is 4 x the calibrated one (h g_f = h_ref g_f,ref)."""
+    r = 0.25
+    f, eps0, args = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, (P.matrix,)),
+                     "axial": (dmg.yarn_axial_damage, P.yarn_axial_damage.eps_N0,
+                               (P.yarn_axial_damage,)),
+                     "transverse": (dmg.yarn_transverse_damage,
+                                    P.yarn_transverse_damage.eps_T0,
+                                    (P.yarn_transverse_damage,))}[law]
+    e_cal = np.linspace(eps0, eps0 + 0.6, 4001)
+    e_band = eps0 + (e_cal - eps0) / r
+    w_cal = scalar_law(f, e_cal, *args)
+    w_band = scalar_law(lambda e, *a: f(e, *a, r), e_band, *args)
+    s_cal, s_band = (1 - w_cal) * e_cal, (1 - w_band) * e_band
+    np.testing.assert_allclose(s_band, s_cal, rtol=1e-9, atol=1e-12)
+    energy = [np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e)) for s, e in ((s_cal, e_cal),
+                                                                        (s_band, e_band))]
+    assert energy[0] > 0
+    assert energy[1] == pytest.approx(energy[0] / r, rel=1e-9)
 
 
 def test_irreversibility_load_unload_reload():
