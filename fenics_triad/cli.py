@@ -22,16 +22,31 @@ log = logging.getLogger("fenics_triad")
 
 
 def _progress(comm, quiet):
-    """One line per converged step on rank 0, when stdout is a terminal and not --quiet."""
+    """One line per converged step on rank 0, when stdout is a terminal and not --quiet.
+
+    ETA: after the peak, from the rate at which the force fell over the last 10 steps
+    towards separation (1% of P_max); before it, unknown ("-").
+    """
     if quiet or comm.rank != 0 or not sys.stdout.isatty():
         return None
+    recent, peak = [], [0.0]
+
+    def eta(row):
+        P, t = row["force_N"], row["wall_s"]
+        peak[0] = max(peak[0], P)
+        recent.append((t, P))
+        del recent[:-10]
+        if P > 0.9 * peak[0] or len(recent) < 10:
+            return "-"
+        rate = (recent[0][1] - P) / max(t - recent[0][0], 1e-9)  # N/s
+        return f"~{(P - 0.01 * peak[0]) / rate:.0f} s" if rate > 0 else "?"
 
     def show(row):
         print(f"step {row['step']:4d} {row['phase']:7s} grip {row['displacement_m'] * 1e3:8.4f} mm"
               f"  P {row['force_N']:8.3f} N  opening {row['crack_opening_m'] * 1e3:7.4f} mm"
               f"  it {row['newton_iterations']:2d}  cuts {row['cuts']}"
               f"  omega_m {row['max_omega_matrix']:.2f} omega_y {row['max_omega_yarn']:.2f}"
-              f"  {row['wall_s']:6.1f} s", flush=True)
+              f"  {row['wall_s']:6.1f} s  ETA {eta(row)}", flush=True)
     return show
 
 

@@ -174,3 +174,31 @@ def test_partition_boundary_runs_through_the_crack_band():
     counts = MPI.COMM_WORLD.allgather(owned)
     assert min(counts) > 0.2 * sum(counts)  # both ranks hold a real share of the band
     gt.solver.destroy()
+
+
+@pytest.mark.serial
+def test_sigterm_keeps_every_converged_step(tmp_path):
+    """SIGTERM mid-run: exit 3, completed false ("interrupted"), the curve and a readable
+    fields.xdmf with every converged step."""
+    import signal
+    import time
+    import xml.etree.ElementTree as ET
+
+    out = tmp_path / "t"
+    proc = subprocess.Popen(CLI + ["run", str(ROOT / "demos" / "gap_test.toml"), "--out",
+                                   str(out), "--quiet", "--set", "output.fields_every=1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    curve = out / "curve.csv"
+    deadline = time.time() + 300
+    while time.time() < deadline and (not curve.exists() or
+                                      len(curve.read_text().splitlines()) < 6):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 3, err[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] is False and summary["stop_reason"] == "interrupted"
+    rows = curve.read_text().splitlines()[1:]
+    assert len(rows) == summary["n_steps"] >= 5
+    times = {float(t.get("Value")) for t in ET.parse(out / "fields.xdmf").iter("Time")}
+    assert {float(k) for k in range(1, summary["n_steps"] + 1)} <= times
