@@ -45,9 +45,10 @@ def neo_hookean_forms(W, mu=0.5e6, lmbda=25e6, quadrature_degree=1):
     return w, compat.form(R), compat.form(Jac)
 
 
-def time_iterations(w, residual, jacobian, n, stretch=0.02):
-    """Mean wall time of n iterations at a uniformly stretched state (no BCs: LU of the
-    regularised system is not needed for timing, so a tiny shift keeps it non-singular)."""
+def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False):
+    """Mean wall time of n iterations at a uniformly stretched state (no BCs: a tiny
+    shift keeps the LU non-singular). With ``phases``: a dict of the mean seconds of
+    Jacobian assembly, residual assembly and LU factorise + solve, and their total."""
     w.sub(0).interpolate(lambda x: np.vstack([0 * x[0], stretch * x[1]]))
     w.x.scatter_forward()
     A = fem_petsc.create_matrix(jacobian)
@@ -64,22 +65,28 @@ def time_iterations(w, residual, jacobian, n, stretch=0.02):
         fem_petsc.assemble_matrix(A, jacobian)
         A.assemble()
         A.shift(1e-6 * A.norm(PETSc.NormType.INFINITY))
+        t1 = time.perf_counter()
         with b.localForm() as bl:
             bl.set(0.0)
         fem_petsc.assemble_vector(b, residual)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        t2 = time.perf_counter()
         ksp.setOperators(A)
         ksp.solve(b, x)
-        times.append(time.perf_counter() - t0)
+        t3 = time.perf_counter()
+        times.append((t1 - t0, t2 - t1, t3 - t2))
     for o in (A, b, x, ksp):
         o.destroy()
-    return float(np.mean(times[1:]))  # the first includes symbolic set-up
+    jac, res, lu = np.mean(times[1:], axis=0)  # the first includes symbolic set-up
+    out = dict(jacobian_s=float(jac), residual_s=float(res), lu_s=float(lu),
+               total_s=float(jac + res + lu))
+    return out if phases else out["total_s"]
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scene", nargs="?", default=str(ROOT / "demos" / "gap_test.toml"))
-    ap.add_argument("--iterations", type=int, default=10)
+    ap.add_argument("--iterations", type=int, default=30)
     a = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
     t0 = time.perf_counter()
@@ -89,12 +96,14 @@ def main(argv=None):
     t0 = time.perf_counter()
     w_nh, R_nh, J_nh = neo_hookean_forms(p.W)
     t_build_nh = time.perf_counter() - t0
-    t_full = time_iterations(p.w, p.residual, p.jacobian, a.iterations)
-    t_nh = time_iterations(w_nh, R_nh, J_nh, a.iterations)
+    full = time_iterations(p.w, p.residual, p.jacobian, a.iterations, phases=True)
+    nh = time_iterations(w_nh, R_nh, J_nh, a.iterations, phases=True)
+    t_full, t_nh = full["total_s"], nh["total_s"]
     peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
     out = dict(ratio=t_full / t_nh, seconds_per_iteration_full=t_full,
                seconds_per_iteration_neo_hookean=t_nh, n_dofs=gt.n_dofs, ranks=comm.size,
-               iterations=a.iterations, build_s_full=t_build_full,
+               iterations=a.iterations, phases_full=full, phases_neo_hookean=nh,
+               build_s_full=t_build_full,
                build_s_neo_hookean=t_build_nh, peak_rss_MiB=peak / 1024,
                scene=str(a.scene))
     if comm.rank == 0:

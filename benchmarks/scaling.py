@@ -41,8 +41,10 @@ def main(argv=None):
         gt = GapTest(load_scene(a.scene, [f"mesh.far_size={h}", f"mesh.band_size={h}"]), comm)
         setup = time.perf_counter() - t0
         p = gt.problem
-        t = time_iterations(p.w, p.residual, p.jacobian, a.iterations)
-        rows.append(dict(h_m=h, n_dofs=gt.n_dofs, seconds_per_iteration=t, setup_s=setup))
+        ph = time_iterations(p.w, p.residual, p.jacobian, a.iterations, phases=True)
+        t = ph["total_s"]
+        rows.append(dict(h_m=h, n_dofs=gt.n_dofs, seconds_per_iteration=t, phases=ph,
+                         setup_s=setup))
         gt.solver.destroy()
         if comm.rank == 0:
             print(f"# h = {h:g} m: {gt.n_dofs} dofs, {t:.3f} s per iteration", flush=True)
