@@ -202,3 +202,58 @@ def test_sigterm_keeps_every_converged_step(tmp_path):
     assert len(rows) == summary["n_steps"] >= 5
     times = {float(t.get("Value")) for t in ET.parse(out / "fields.xdmf").iter("Time")}
     assert {float(k) for k in range(1, summary["n_steps"] + 1)} <= times
+
+
+def _box_uniaxial(measure, nu):
+    """A 3D P1 box in uniaxial stress (symmetry planes x = 0, y = 0, z = 0; top pulled)."""
+    from dolfinx import mesh as dmesh
+
+    from fenics_triad.constitutive import Effects
+    from fenics_triad.problem import TriadProblem
+    from fenics_triad.solver import BorderedNewton
+
+    p = Parameters()
+    p = dataclasses.replace(p, matrix=dataclasses.replace(p.matrix, nu=nu))
+    effects = Effects(False, False, False, True)
+    W, L, T = 0.01, 0.02, 0.01
+    msh = dmesh.create_box(MPI.COMM_WORLD, [np.zeros(3), np.array([W, L, T])], [1, 2, 1])
+    prob = TriadProblem(msh, TriadComposite(p, effects=effects, plane=False), measure)
+    V, zero = prob.W, compat.ScalarType(0.0)
+
+    def face(i, v):
+        return dmesh.locate_entities_boundary(msh, 2, lambda x: np.isclose(x[i], v))
+    bcs = [fem.dirichletbc(zero, fem.locate_dofs_topological(V.sub(i), 2, face(i, 0.0)),
+                           V.sub(i)) for i in range(3)]
+    top = fem.locate_dofs_topological(V.sub(1), 2, face(1, L))
+    bcs.append(fem.dirichletbc(zero, top, V.sub(1)))
+    s = BorderedNewton(prob, bcs, top, None, 1e-10, 1e-12, 25)
+    lam = np.array([0.05, 0.1]) * L
+    forces, its = [], []
+    for target in lam:
+        r = s.solve(target, "grip")
+        assert r.converged, r.reason
+        forces.append(s.reaction() / (W * T))
+        its.append(r.iterations)
+    H = np.log(1 + lam / L) if measure == "hencky" else lam / L
+    res, _ = mp.uniaxial_stress_path(H, axis=1, params=p, plane=False, effects=effects)
+    P_yy = res.stress[:, 1, 1] / ((1 + lam / L) if measure == "hencky" else 1.0)
+    s.destroy()
+    return np.array(forces), P_yy, its
+
+
+@pytest.mark.parametrize("nu", [0.49, 0.4999])
+def test_near_incompressible_3d_patch(nu):
+    """3D P1 tets, nu_m -> 1/2, small strain: the homogeneous patch is exact (no locking in
+    a uniform field; P1 tets lock in bending-dominated fields, where model.degree = 2 is
+    the remedy)."""
+    F, P_yy, its = _box_uniaxial("small", nu)
+    assert F == pytest.approx(P_yy, rel=1e-9)
+    assert max(its) <= 3
+
+
+@pytest.mark.slow
+def test_near_incompressible_3d_patch_hencky():
+    """The same in 3D Hencky strain (eigenvalue-based ln C; a cold JIT of about 5 min)."""
+    F, P_yy, its = _box_uniaxial("hencky", 0.4999)
+    assert F == pytest.approx(P_yy, rel=1e-9)
+    assert max(its) <= 12
