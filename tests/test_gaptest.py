@@ -37,6 +37,8 @@ def test_quick_scene_runs_to_separation(tmp_path_factory):
     c = _curve(out / "curve.csv")
     assert len(c) == s["n_steps"]
     assert c[-1, 1] < 0.01 * s["P_max_N"]  # separation: force below 1% of P_max
+    i_peak = int(np.argmax(c[:, 1]))
+    assert np.diff(c[i_peak:, 0]).min() < 0  # the grip went back: a snap-back was passed
     # G_f = W / (C0 H0), W the area under the whole curve (eq. 1)
     W = np.sum(0.5 * (c[1:, 1] + c[:-1, 1]) * np.diff(c[:, 0])) + 0.5 * c[0, 1] * c[0, 0]
     assert s["W_J"] == pytest.approx(W, rel=1e-6)
