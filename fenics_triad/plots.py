@@ -49,6 +49,18 @@ def _experiment(path: Path):
     return u, P, lo, hi
 
 
+def _save(fig, stem: Path) -> list[Path]:
+    """Write a figure as PNG and PDF beside the results and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    paths = [stem.with_suffix(f".{ext}") for ext in ("png", "pdf")]
+    for path in paths:
+        fig.savefig(path)
+    plt.close(fig)
+    return paths
+
+
 def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Path]:
     """Plot every case (sub-directory with summary.json, or the directory itself); with
     ``pictures`` and pyvista installed, also each case's field pictures."""
@@ -88,11 +100,7 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
     ax.set_ylabel("force [N]")
     ax.set_title("Gap test: o P_max, [] P_d")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    for ext in ("png", "pdf"):
-        fig.savefig(d / f"force_displacement.{ext}")
-        written.append(d / f"force_displacement.{ext}")
-    plt.close(fig)
+    written += _save(fig, d / "force_displacement")
 
     if len(data) > 1:
         sx = np.array([k["summary"]["sigma_xx_Pa"] for k in data]) / 1e3
@@ -107,11 +115,7 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
             ax.set_xlabel("sigma_xx [kPa]")
             ax.set_ylabel(lab)
             ax.legend(fontsize=8)
-        fig.tight_layout()
-        for ext in ("png", "pdf"):
-            fig.savefig(d / f"trends.{ext}")
-            written.append(d / f"trends.{ext}")
-        plt.close(fig)
+        written += _save(fig, d / "trends")
     if pictures:
         from . import pictures as pics
 

@@ -124,9 +124,10 @@ class TriadProblem:
             cap = damage_cap
             dmg_t = (None if dmg[0] is None else ufl.min_value(dmg[0], cap),
                      [None if o is None else ufl.min_value(o, cap) for o in dmg[1]])
-            broken = _broken(dmg_t, cap)
-            if scheme == "implex" and broken is not None:  # keeps its history (see below)
-                kappa_impl = ufl.conditional(broken, self.kappa_trial, kappa_impl)
+            # IMPL-EX only: with implicit damage the condition would depend on itself
+            self.broken = _broken(dmg_t, cap) if scheme == "implex" else None
+            if self.broken is not None:  # a broken point keeps its history (see below)
+                kappa_impl = ufl.conditional(self.broken, self.kappa_trial, kappa_impl)
             self._kappa_expr = compat.expression(kappa_impl, self.q_points)
             om, omu = model.damage(self._kappa_eval, r)
             self._damage_expr = compat.expression(
@@ -134,6 +135,7 @@ class TriadProblem:
                               + [o if o is not None else 0.0 for o in omu]), self.q_points)
         else:
             dmg = dmg_t = (None, [None] * K)
+            self.broken = None
         self.damage = dmg
         # Residual and tangent share the capped damage (a residual stiffness of 1 - cap,
         # Abaqus' DMAX): with damage at exactly 1 a node inside a broken band floats and
@@ -147,7 +149,6 @@ class TriadProblem:
         # residual stiffness on the linear strain instead of the damaged law on H: its
         # finite-strain kinematics would be evaluated on cells that neighbours crush or
         # invert (NaN for Hencky), though they carry nothing.
-        self.broken = _broken(dmg_t, damage_cap) if (scheme == "implex" and nh) else None
         if self.broken is not None:
             eps = _linear_strain(u, e33)
             # PDMS alone as the residual material: a small form, and enough to keep the

@@ -96,8 +96,10 @@ class BorderedNewton:
         if mode == "grip":
             self.lam = target
             self._set_grip()
+        fresh = False  # b already holds the residual of the current state
         for it in range(self.max_iterations + 1):
-            self._assemble_residual()
+            if not fresh:
+                self._assemble_residual()
             ref = self.b.norm()
             fem_petsc.set_bc(self.b, self.bcs)
             rnorm = self.b.norm()
@@ -133,10 +135,13 @@ class BorderedNewton:
                 dlam = (gap - self.c.dot(self.d2)) / denom
             if not self._update(w, dlam):
                 return NewtonResult(False, it, rnorm, "NaN/Inf or det F <= 0 in every trial state")
+            fresh = True  # _update assembled the residual of the accepted state
         return NewtonResult(False, self.max_iterations, rnorm, "no convergence")
 
     def _update(self, w, dlam: float, backtracks: int = 6) -> bool:
         """w += a (d2 + dlam d1), halving a while the trial state is NaN/Inf or inverted.
+
+        On success ``b`` holds the residual of the accepted state (no reassembly needed).
 
         Broken cells carry almost no stress, so a full Newton update can invert them
         (det F <= 0; ln det C of a Hencky strain is then NaN, or a spurious root is

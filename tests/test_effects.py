@@ -3,8 +3,6 @@
 import csv
 from pathlib import Path
 
-from mpi4py import MPI
-
 import numpy as np
 import pytest
 
@@ -16,10 +14,6 @@ QUICK = ROOT / "demos" / "gap_test_quick.toml"
 OFF = ["model.matrix_damage=false", "model.yarn_axial_damage=false",
        "model.yarn_transverse_damage=false"]
 
-
-def _shared_tmp(tmp_path_factory, name):
-    d = tmp_path_factory.mktemp(name) if MPI.COMM_WORLD.rank == 0 else None
-    return Path(MPI.COMM_WORLD.bcast(str(d) if d else None, root=0))
 
 
 def test_elastic_scene_has_no_history_and_no_damage_terms():
@@ -40,10 +34,10 @@ def _forces(out):
         return np.array([float(r["force_N"]) for r in csv.DictReader(fh)])
 
 
-def test_elastic_scene_equals_full_model_below_the_onsets(tmp_path_factory):
+def test_elastic_scene_equals_full_model_below_the_onsets(shared_tmp):
     """Grip control, steps below any damage onset: the same forces with damage on or off."""
     base = ["solver.control=grip", "solver.max_steps=3", "solver.initial_step=1e-4"]
-    out_e, out_f = (_shared_tmp(tmp_path_factory, n) for n in ("el", "full"))
+    out_e, out_f = (shared_tmp(n) for n in ("el", "full"))
     run_scene(load_scene(QUICK, base + OFF), out_e)
     s = run_scene(load_scene(QUICK, base), out_f)
     with open(out_f / "curve.csv") as fh:

@@ -25,13 +25,9 @@ def _curve(path):
     return np.array([[float(r["displacement_m"]), float(r["force_N"])] for r in rows])
 
 
-def _shared_tmp(tmp_path_factory, name):
-    d = tmp_path_factory.mktemp(name) if MPI.COMM_WORLD.rank == 0 else None
-    return Path(MPI.COMM_WORLD.bcast(str(d) if d else None, root=0))
 
-
-def test_quick_scene_runs_to_separation(tmp_path_factory):
-    out = _shared_tmp(tmp_path_factory, "quick")
+def test_quick_scene_runs_to_separation(shared_tmp):
+    out = shared_tmp("quick")
     s = run_scene(load_scene(QUICK), out)
     assert s["completed"] and s["stop_reason"] == "separation"
     c = _curve(out / "curve.csv")
@@ -137,13 +133,13 @@ def test_bad_input_exits_2_with_one_line(tmp_path, text, key):
     assert not (out / "summary.json").exists()
 
 
-def test_energy_balance_before_damage(tmp_path_factory):
+def test_energy_balance_before_damage(shared_tmp):
     """External work (grip and clips) = stored energy while nothing has damaged, to 0.5%.
 
     Needs a potential, so the geometric stage is off. After damage the IMPL-EX balance
     leaves a gap (the energy the fixed-damage steps release, README), not tested here.
     """
-    out = _shared_tmp(tmp_path_factory, "energy")
+    out = shared_tmp("energy")
     scene = load_scene(QUICK, ["model.geometric_stage=false", "loading.sigma_xx=384e3",
                                "solver.max_steps=8"])
     s = run_scene(scene, out)

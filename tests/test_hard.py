@@ -30,10 +30,6 @@ QUICK = ROOT / "demos" / "gap_test_quick.toml"
 CLI = [sys.executable, "-m", "fenics_triad.cli"]
 
 
-def _shared_tmp(tmp_path_factory, name):
-    d = tmp_path_factory.mktemp(name) if MPI.COMM_WORLD.rank == 0 else None
-    return Path(MPI.COMM_WORLD.bcast(str(d) if d else None, root=0))
-
 
 @pytest.mark.parametrize("nu", [0.49, 0.4999])
 def test_near_incompressible_matrix_plane_stress(nu):
@@ -119,8 +115,8 @@ def test_inverted_trial_state_is_refused():
     st.destroy()
 
 
-def test_crack_parallel_compression_runs_to_separation(tmp_path_factory):
-    out = _shared_tmp(tmp_path_factory, "compression")
+def test_crack_parallel_compression_runs_to_separation(shared_tmp):
+    out = shared_tmp("compression")
     s = run_scene(load_scene(QUICK, ["loading.sigma_xx=-200e3"]), out)
     assert s["completed"], s["stop_reason"]
     assert s["P_max_N"] > 10
