@@ -202,15 +202,16 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     sol, load = scene["solver"], scene["loading"]
     H0 = scene["geometry"]["thickness"]
     C0 = scene["geometry"]["notch_length"]
-    state = dict(step=0, work=0.0, P_max=0.0, P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
+    state = dict(step=0, work=0.0, work_path=0.0, lam_max=0.0, P_max=0.0, P_prev=0.0,
+                 lam_prev=0.0, n_newton=0, cuts=0,
                  P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None,
                  ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0,
                  mode=None, grip_tail_step=None)
     saved = {}  # the previous step's state, to write the fields at P_max
-    # energy on the equilibrium states (damage fixed within a step): external work of
-    # grip and clips, stored energy, dissipation at the damage updates between Newton solves
+    # energy on the converged path (see commit): external work of grip and clips, stored
+    # energy, dissipation
     energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy() * H0,
-                  side_force=0.0, travel=0.0, P_start=0.0, stored_start=0.0)
+                  side_force=0.0, travel=0.0, P_eq=0.0, released_in_jumps=0.0, jumps=0)
     if ckpt is not None:
         checkpoint.restore(ckpt, gt, state, energy, saved)
     else:
@@ -224,27 +225,62 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         checkpoint.write(out, gt, state, energy, saved)
 
     def predict(ratio):
-        """IMPL-EX predictor, and the energy of the last converged state under it."""
+        """IMPL-EX predictor at the last converged state (the start of a step or a retry)."""
         p.extrapolate(ratio)
-        energy["P_start"] = s.reaction() * H0
-        energy["stored_start"] = p.stored_energy() * H0
 
-    def commit(phase, res, err, cuts):
-        n_prev = energy["stored"]
+    def correct():
+        """Staggered pass: the history in the forms moves to the implicit one."""
+        p.correct()
+
+    def stored(w=None, kappa=None):
+        """Stored energy (J) at state w and history kappa (None: the current ones)."""
+        keep = []
+        for arr, value in ((p.w.x.array, w), (p.kappa_trial.x.array if p.has_history
+                                              else None, kappa)):
+            if value is not None:
+                keep.append((arr, arr.copy()))
+                arr[:] = value
+        psi = p.stored_energy() * H0
+        for arr, old in keep:
+            arr[:] = old
+        return psi
+
+    def commit(phase, res, err, cuts, passes=0, jump=False):
+        # energy along the converged path, each term by the trapezoid rule between steps
+        # n and n+1: external work from the equilibrium reactions; dissipation
+        # int Y d(omega) from the release Y(u) . (omega_n+1 - omega_n) at both ends,
+        # which is psi(u, kappa_n) - psi(u, kappa_n+1) since psi is linear in omega
+        external_n, dissipated_n = energy["external"], energy["dissipated"]
         P_eq = s.reaction() * H0
-        stored_eq = p.stored_energy() * H0
-        side_force = float(gt.sigma_scale.value) * sxx * H0
-        travel = gt.clip_travel()
-        energy["external"] += 0.5 * (energy["P_start"] + P_eq) * (s.lam - state["lam_prev"]) \
+        side_force, travel = float(gt.sigma_scale.value) * sxx * H0, gt.clip_travel()
+        energy["external"] += 0.5 * (energy["P_eq"] + P_eq) * (s.lam - state["lam_prev"]) \
             + 0.5 * (energy["side_force"] + side_force) * (travel - energy["travel"])
-        energy["side_force"], energy["travel"] = side_force, travel
+        energy.update(P_eq=P_eq, side_force=side_force, travel=travel)
+        kappa_n = p.kappa_old.x.array.copy() if p.has_history else None
+        w_n = saved["w"] if saved else np.zeros_like(p.w.x.array)
         p.advance()
-        energy["stored"] = p.stored_energy() * H0
-        energy["dissipated"] += (n_prev - energy["stored_start"]) + (stored_eq - energy["stored"])
+        psi = stored()
+        if p.has_history:
+            energy["dissipated"] += 0.5 * ((energy["stored"] - stored(w=w_n))
+                                           + (stored(kappa=kappa_n) - psi))
+        if jump:  # an unstable jump: what the balance misses is released in it
+            energy["released_in_jumps"] += (energy["external"] - external_n) \
+                - (psi - energy["stored"]) - (energy["dissipated"] - dissipated_n)
+            energy["jumps"] += 1
+        energy["stored"] = psi
         state["step"] += 1
         P = s.reaction() * H0
         dlam = s.lam - state["lam_prev"]
-        state["work"] += 0.5 * (P + state["P_prev"]) * dlam
+        state["work_path"] += 0.5 * (P + state["P_prev"]) * dlam
+        # eq. (1) as a displacement-controlled machine records it: a snap-back of the
+        # computed path is a vertical drop at the largest grip travel so far, so only
+        # travel beyond it does work (the force then on the branch below)
+        if s.lam > state["lam_max"]:
+            if state["lam_prev"] >= state["lam_max"]:
+                state["work"] += 0.5 * (P + state["P_prev"]) * dlam
+            else:
+                state["work"] += P * (s.lam - state["lam_max"])
+            state["lam_max"] = s.lam
         om = oy = 0.0
         if p.has_history:
             dmg = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gt.model.triads))
@@ -254,8 +290,10 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                    crack_opening_m=gt.notch_opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
                    * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
                    max_omega_matrix=om, max_omega_yarn=oy, work_J=state["work"],
+                   work_path_J=state["work_path"],
                    external_work_J=energy["external"], stored_energy_J=energy["stored"],
-                   dissipated_J=energy["dissipated"], implex_error=err,
+                   dissipated_J=energy["dissipated"], implex_error=err, staggers=passes,
+                   unstable_jump=int(jump),
                    wall_s=time.perf_counter() - wall0)
         rows.append(row)
         writer.row(row)
@@ -294,6 +332,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     def summary(completed, reason):
         return dict(P_max_N=state["P_max"], P_d_N=state["P_d"],
                     G_f_J_m2=state["work"] / (C0 * H0), W_J=state["work"],
+                    G_f_path_J_m2=state["work_path"] / (C0 * H0), W_path_J=state["work_path"],
                     sigma_xx_Pa=load["sigma_xx"], completed=completed, stop_reason=reason,
                     n_steps=state["step"], n_newton=state["n_newton"], n_dofs=gt.n_dofs,
                     wall_s=time.perf_counter() - wall0, jit_s=gt.jit_s,
@@ -304,6 +343,9 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                     strain=scene["model"]["strain"], external_work_J=energy["external"],
                     stored_energy_J=energy["stored"], dissipated_J=energy["dissipated"],
                     energy_balance_error=_balance(energy),
+                    energy_balance_error_resolved=_balance(energy, resolved=True),
+                    energy_released_in_jumps_J=energy["released_in_jumps"],
+                    n_unstable_jumps=energy["jumps"],
                     tail_under_grip_control_from_step=state["grip_tail_step"])
 
     completed, reason = False, ""
@@ -323,7 +365,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                 commit("ramp", res, 0.0, 0)
                 state["ramp_done"] = i
                 save_checkpoint()
-        reason = _opening_phase(gt, scene, commit, predict, state, save_checkpoint)
+        reason = _opening_phase(gt, scene, commit, predict, correct, state, save_checkpoint)
         completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
@@ -339,12 +381,19 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     return result
 
 
-def _balance(energy) -> float:
-    """|W_ext - (stored + dissipated)| / W_ext (NaN without a potential or work)."""
+def _balance(energy, resolved=False) -> float:
+    """|W_ext - (stored + dissipated)| / W_ext (NaN without a potential or work).
+
+    ``resolved``: over the steps that follow the path, without the energy released in
+    unstable jumps (a quasi-static path has no balance across a jump).
+    """
     ext = energy["external"]
     if not ext or math.isnan(energy["stored"]):
         return math.nan
-    return abs(ext - energy["stored"] - energy["dissipated"]) / abs(ext)
+    miss = ext - energy["stored"] - energy["dissipated"]
+    if resolved:
+        miss -= energy["released_in_jumps"]
+    return abs(miss) / abs(ext)
 
 
 def _in_tail(state, sol) -> bool:
@@ -354,7 +403,30 @@ def _in_tail(state, sol) -> bool:
             and state["P_prev"] < sol["tail_grip_fraction"] * state["P_max"])
 
 
-def _opening_phase(gt: GapTest, scene, commit, predict, state, save_checkpoint) -> str:
+def _stagger(gt: GapTest, target, mode, correct, sol, res, err, too_far):
+    """Fixed-point passes on the history until damage changes by at most
+    solver.stagger_tolerance per pass, or until ``too_far(kappa)`` says the step has moved
+    too far from its predictor for its size; returns (result with the total iterations,
+    last change, passes)."""
+    p, s = gt.problem, gt.solver
+    iterations, passes = res.iterations, 0
+    while err > sol["stagger_tolerance"] and passes < sol["max_staggers"]:
+        if too_far():
+            break
+        correct()
+        res = s.solve(target, mode, reuse=True)
+        passes += 1
+        iterations += res.iterations
+        if not res.converged:
+            break
+        p.update()
+        err = p.implex_error()
+    res.iterations = iterations
+    return res, err, passes
+
+
+def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
+                   save_checkpoint) -> str:
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
     if state.get("mode") is None:
@@ -364,24 +436,51 @@ def _opening_phase(gt: GapTest, scene, commit, predict, state, save_checkpoint) 
         state["dtau"] = sol["initial_step"]
     tau, dtau, dtau_prev = state["tau"], state["dtau"], state["dtau_prev"]
     tol = sol["damage_tolerance"]
+    staggered = sol["scheme"] == "staggered"
     while state["opening_steps"] < sol["max_steps"]:
         mode = state["mode"]
         w0 = p.w.x.array.copy()
         lam0 = s.lam
-        cuts, err_cut = 0, math.inf
+        cuts, err_cut, stag_cut, spent = 0, math.inf, math.inf, 0
         while True:
             predict(0.0 if dtau_prev is None else dtau / dtau_prev)
             res = s.solve(tau + dtau, mode)
-            err = 0.0
+            err = err_pred = 0.0
+            passes = 0
             if res.converged:
                 p.update()
-                err = p.implex_error()
-                # accept when within tolerance, or when halving the step no longer reduces
-                # the error (an unstable jump that no step resolves; the curve shows it)
-                if err <= 2 * tol or err > 0.75 * err_cut or dtau * 0.5 < sol["min_step"]:
+                err = err_pred = p.implex_error()
+                # the predictor's error keeps the step (and the curve's sampling) small
+                # where damage grows; accepted when halving the step no longer reduces it
+                # (an unstable jump that no step resolves; the curve shows it)
+                last = dtau * 0.5 < sol["min_step"]
+
+                def within(e, err_cut=err_cut, last=last):
+                    return e <= 2 * tol or e > 0.75 * err_cut or last
+
+                ok = within(err_pred)
+                if ok and staggered:
+                    kappa_pred = p.kappa_trial.x.array.copy()
+                    # a step that the passes carry beyond the tolerance is cut at once
+                    res, err, passes = _stagger(gt, tau + dtau, mode, correct, sol, res, err,
+                                                lambda k=kappa_pred: not within(p.damage_change(k)))
+                    if res.converged:
+                        # the predictor's error against the converged (implicit) state
+                        err_pred = p.damage_change(kappa_pred)
+                        ok = within(err_pred)
+                        # passes that do not settle: the same rule
+                        settled = err <= sol["stagger_tolerance"] or err > 0.75 * stag_cut
+                        if ok and (settled or last):
+                            break
+                        if ok:
+                            stag_cut = err
+                            res.reason = f"staggering error {err:.3g} after {passes} passes"
+                elif ok:
                     break
-                err_cut = err
-                res.reason = f"IMPL-EX error {err:.3g}"
+                if res.converged and not ok:
+                    err_cut = err_pred
+                    res.reason = f"predictor error {err_pred:.3g}"
+            spent += res.iterations
             p.w.x.array[:] = w0
             s.lam = lam0
             cuts += 1
@@ -400,9 +499,12 @@ def _opening_phase(gt: GapTest, scene, commit, predict, state, save_checkpoint) 
                 raise SolverStopped(f"step below solver.min_step at {mode} {tau:.4g} m "
                                     f"({res.reason})")
         tau += dtau
-        P = commit("opening", res, err, cuts)
+        res.iterations += spent  # the cost of the step, rejected attempts included
+        jump = err_pred > 2 * tol or (staggered and err > sol["stagger_tolerance"])
+        P = commit("opening", res, err, cuts, passes, jump)
         dtau_prev = dtau
-        grow = 2.0 if err == 0 else min(2.0, max(0.5, 0.9 * tol / err))
+        # the predictor's error sets the next step (staggered: it keeps the passes few)
+        grow = 2.0 if err_pred == 0 else min(2.0, max(0.5, 0.9 * tol / err_pred))
         dtau = min(sol["max_step"], dtau * grow)
         state.update(tau=tau, dtau=dtau, dtau_prev=dtau_prev,
                      opening_steps=state["opening_steps"] + 1)

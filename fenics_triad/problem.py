@@ -9,6 +9,9 @@ Schemes: "implicit" writes kappa = max_value(kappa_old, drive(H(u))) into the re
 (consistent tangent, singular at the steep drops, design.md section 3); "implex"
 (Oliver, Huespe, Cante 2008) uses kappa extrapolated from the last two converged steps,
 fixed within the step, so the tangent is the damaged secant, regular where damage < 1.
+"staggered" has the forms of "implex" and corrects the extrapolated history by fixed-point
+passes, kappa_trial <- kappa(H(u)), until damage no longer changes (:meth:`correct`): the
+converged step is the implicit (backward Euler) solution, reached with regular tangents.
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ from .constitutive import TriadComposite
 from .elasticity import isotropic_stress
 from .kinematics import deformation_gradient, strain
 
-__all__ = ["TriadProblem", "crack_band_ratio"]
+__all__ = ["SCHEMES", "TriadProblem", "crack_band_ratio"]
+
+SCHEMES = ("implex", "staggered", "implicit")
 
 
 def crack_band_ratio(msh, h_ref: float, band_cells=None):
@@ -73,7 +78,7 @@ class TriadProblem:
         measure: strain measure, "small", "green" or "hencky".
         degree: Lagrange degree of u (e33 is DG of degree - 1).
         quadrature_degree: the dx rule; history lives at its points.
-        scheme: "implex" or "implicit".
+        scheme: "implex", "staggered" or "implicit".
         band_ratio: crack-band ratio r (DG0 Function) or None (r = 1).
         damage_cap: damage is capped at this value in residual and Jacobian (1 - cap is
             the residual stiffness of broken points).
@@ -83,8 +88,8 @@ class TriadProblem:
     def __init__(self, msh, model: TriadComposite, measure="hencky", degree=1,
                  quadrature_degree=1, scheme="implex", band_ratio=None,
                  damage_cap=0.999999, external=None):
-        if scheme not in ("implex", "implicit"):
-            raise ValueError(f"scheme: expected 'implex' or 'implicit', got {scheme!r}")
+        if scheme not in SCHEMES:
+            raise ValueError(f"scheme: expected one of {SCHEMES}, got {scheme!r}")
         self.mesh, self.model, self.scheme, self.measure = msh, model, scheme, measure
         self.plane = msh.geometry.dim == 2
         if self.plane != model.plane:
@@ -124,8 +129,9 @@ class TriadProblem:
             cap = damage_cap
             dmg_t = (None if dmg[0] is None else ufl.min_value(dmg[0], cap),
                      [None if o is None else ufl.min_value(o, cap) for o in dmg[1]])
-            # IMPL-EX only: with implicit damage the condition would depend on itself
-            self.broken = _broken(dmg_t, cap) if scheme == "implex" else None
+            # history fixed in the forms only: with implicit damage the condition would
+            # depend on itself
+            self.broken = _broken(dmg_t, cap) if scheme != "implicit" else None
             if self.broken is not None:  # a broken point keeps its history (see below)
                 kappa_impl = ufl.conditional(self.broken, self.kappa_trial, kappa_impl)
             self._kappa_expr = compat.expression(kappa_impl, self.q_points)
@@ -211,12 +217,29 @@ class TriadProblem:
         return self._eval(self._damage_expr)
 
     def implex_error(self) -> float:
-        """Largest |omega(kappa_implicit) - omega(kappa_extrapolated)| over all points."""
-        if not self.has_history or self.scheme != "implex":
+        """Largest |omega(kappa_implicit) - omega(kappa_trial)| over all points.
+
+        For "implex" the error of the extrapolation; for "staggered" the change that the
+        next fixed-point pass would make.
+        """
+        if not self.has_history or self.scheme == "implicit":
             return 0.0
-        d = np.abs(self.damage_values(self.kappa_new) - self.damage_values(
-            self.kappa_trial.x.array))
+        return self.damage_change(self.kappa_trial.x.array)
+
+    def damage_change(self, kappa: np.ndarray) -> float:
+        """Largest |omega(kappa_new) - omega(kappa)| over all points and mechanisms."""
+        d = np.abs(self.damage_values(self.kappa_new) - self.damage_values(kappa))
         return self.mesh.comm.allreduce(float(d.max()) if d.size else 0.0, op=MPI.MAX)
+
+    def correct(self) -> None:
+        """Staggered pass: the history in the forms becomes the implicit one of the state.
+
+        Plain fixed-point passes (alternate minimisation). Accelerated passes (Aitken,
+        Anderson) were tried: past the peak the implicit problem has several solutions
+        and they land on others, at no saving in passes on the gap test.
+        """
+        if self.has_history:
+            self.kappa_trial.x.array[:] = self.kappa_new
 
     def advance(self) -> None:
         """Commit the converged step: kappa_n-1 <- kappa_n <- kappa_new."""

@@ -55,12 +55,14 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
     },
     "solver": {
-        "scheme": "implex",  # implex | implicit
+        "scheme": "implex",  # implex | staggered | implicit
         "control": "crack_opening",  # crack_opening | grip
         "initial_step": 2.0e-5,  # m of the control variable
         "min_step": 1.0e-9,  # m; a step cut below it stops the run (exit 3)
         "max_step": 2.0e-4,  # m
         "damage_tolerance": 0.1,  # IMPL-EX: target max |omega_implicit - omega_extrapolated|
+        "stagger_tolerance": 1.0e-3,  # staggered: passes until max |delta omega| below this
+        "max_staggers": 30,  # staggered: fixed-point passes per step before a cut
         "rtol": 1.0e-6,  # Newton: residual norm relative to the unconstrained one
         "atol": 1.0e-10,  # Newton: absolute residual norm
         "max_iterations": 40,  # Newton iterations per solve
@@ -86,7 +88,7 @@ ASSUMED = {
 _CHOICES = {
     "loading.grip_x": ("clamped", "sliding"),
     "model.strain": ("small", "green", "hencky"),
-    "solver.scheme": ("implex", "implicit"),
+    "solver.scheme": ("implex", "staggered", "implicit"),
     "solver.control": ("crack_opening", "grip"),
 }
 _POSITIVE = {
@@ -94,7 +96,7 @@ _POSITIVE = {
     "geometry.notch_width", "geometry.stitch_width", "geometry.stitch_height",
     "mesh.far_size", "mesh.band_size", "mesh.band_height", "loading.max_grip_travel",
     "solver.initial_step", "solver.min_step", "solver.max_step", "solver.damage_tolerance",
-    "solver.rtol", "solver.atol",
+    "solver.stagger_tolerance", "solver.rtol", "solver.atol",
 }
 
 
@@ -176,6 +178,8 @@ def _check(s: dict, source: str) -> None:
         raise InputError("model.quadrature_degree", "expected 1..8", source)
     if s["loading"]["ramp_steps"] < 1 or s["solver"]["max_steps"] < 1:
         raise InputError("loading.ramp_steps", "ramp_steps and max_steps must be >= 1", source)
+    if s["solver"]["max_staggers"] < 1:
+        raise InputError("solver.max_staggers", "must be >= 1", source)
     if not 0 <= s["solver"]["tail_grip_fraction"] < 1:
         raise InputError("solver.tail_grip_fraction", "must be in [0, 1)", source)
     if not 0 < s["solver"]["damage_cap"] <= 1:

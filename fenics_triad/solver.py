@@ -69,6 +69,7 @@ class BorderedNewton:
         pc.setFactorSolverType("mumps")
         self.ksp.setErrorIfNotConverged(True)
         self.n_factorisations = 0
+        self._d1_current = False  # d1 belongs to the current factorisation
 
     # -- assembled quantities --------------------------------------------------------
     def _assemble_residual(self) -> None:
@@ -90,13 +91,20 @@ class BorderedNewton:
         self.p.w.x.array[self.grip_dofs] = self.lam
 
     # -- Newton ----------------------------------------------------------------------
-    def solve(self, target: float, mode: str = "grip") -> NewtonResult:
-        """Iterate until R = 0 and the constraint holds (mode "grip" or "opening")."""
+    def solve(self, target: float, mode: str = "grip", reuse: bool = False) -> NewtonResult:
+        """Iterate until R = 0 and the constraint holds (mode "grip" or "opening").
+
+        ``reuse``: start from the last factorisation (modified Newton) and refactorise
+        only when an iteration reduces the residual by less than 4x; for the small
+        corrections of staggered passes the factorisation is most of the cost.
+        """
         w = compat.petsc_vec(self.p.w)
         if mode == "grip":
             self.lam = target
             self._set_grip()
         fresh = False  # b already holds the residual of the current state
+        factorised = reuse and self.n_factorisations > 0
+        r_last = None
         for it in range(self.max_iterations + 1):
             if not fresh:
                 self._assemble_residual()
@@ -111,24 +119,29 @@ class BorderedNewton:
                 return NewtonResult(True, it, rnorm)
             if it == self.max_iterations:
                 break
-            if not self._factorise():
-                return NewtonResult(False, it, rnorm, "factorisation failed")
+            if not (reuse and factorised) or (r_last is not None and rnorm > 0.25 * r_last):
+                if not self._factorise():
+                    return NewtonResult(False, it, rnorm, "factorisation failed")
+                factorised = True
+            r_last = rnorm
             self.b.scale(-1.0)
             if not self._backsolve(self.b, self.d2):
                 return NewtonResult(False, it, rnorm, "linear solve failed")
             if mode == "grip":
                 dlam = 0.0
-                self.d1.set(0.0)
             else:
-                with self.bg.localForm() as bl:
-                    bl.set(0.0)
-                fem_petsc.assemble_vector(self.bg, self.p.jacobian_lifting)
-                self.bg.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-                fem_petsc.set_bc(self.bg, self.bcs)
-                self.bg.scale(-1.0)
-                if not self._backsolve(self.bg, self.d1):
-                    return NewtonResult(False, it, rnorm, "linear solve failed")
-                self.d1.axpy(1.0, self.gvec)  # d(w)/d(lambda)
+                if not self._d1_current:  # d(w)/d(lambda) of the factorised tangent
+                    with self.bg.localForm() as bl:
+                        bl.set(0.0)
+                    fem_petsc.assemble_vector(self.bg, self.p.jacobian_lifting)
+                    self.bg.ghostUpdate(addv=PETSc.InsertMode.ADD,
+                                        mode=PETSc.ScatterMode.REVERSE)
+                    fem_petsc.set_bc(self.bg, self.bcs)
+                    self.bg.scale(-1.0)
+                    if not self._backsolve(self.bg, self.d1):
+                        return NewtonResult(False, it, rnorm, "linear solve failed")
+                    self.d1.axpy(1.0, self.gvec)
+                    self._d1_current = True
                 denom = self.c.dot(self.d1)
                 if not np.isfinite(denom) or abs(denom) < 1e-300:
                     return NewtonResult(False, it, rnorm, "constraint not controllable")
@@ -151,7 +164,8 @@ class BorderedNewton:
         lam0, a = self.lam, 1.0
         for _ in range(backtracks + 1):
             w.axpy(a, self.d2)
-            w.axpy(a * dlam, self.d1)
+            if dlam:
+                w.axpy(a * dlam, self.d1)
             self.lam = lam0 + a * dlam
             w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             self._assemble_residual()
@@ -175,6 +189,7 @@ class BorderedNewton:
         except PETSc.Error:
             return False
         self.n_factorisations += 1
+        self._d1_current = False
         return True
 
     def _backsolve(self, rhs, x) -> bool:

@@ -97,11 +97,14 @@ class Strip:
             raise ValueError(f"strip band {self.band}: its edges must be rows of mesh nodes")
         return c
 
-    def follow(self, targets, mode="grip") -> StripPath:
-        """Step through ``targets`` (grip displacement or band opening), IMPL-EX or implicit.
+    def follow(self, targets, mode="grip", stagger_tolerance=1e-3, max_staggers=200
+               ) -> StripPath:
+        """Step through ``targets`` (grip displacement or band opening) by the problem's
+        scheme.
 
-        Each step is one Newton solve; the first failure ends the path (no cuts here, so
-        a test sees what the method does on its own).
+        Each step is one Newton solve ("staggered": passes until damage changes by at
+        most ``stagger_tolerance``); the first failure ends the path (no cuts here, so a
+        test sees what the method does on its own).
         """
         p, s = self.problem, self.solver
         out = StripPath([], [], [], [], True)
@@ -116,8 +119,28 @@ class Strip:
             if not res.converged:
                 out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
                 break
-            P_eq, stored_eq = s.reaction(), p.stored_energy()
             p.update()
+            passes, iterations = 0, res.iterations
+            while p.scheme == "staggered" and p.implex_error() > stagger_tolerance:
+                if passes == max_staggers:
+                    res.converged, res.reason = False, "staggered passes do not settle"
+                    break
+                # a pass: the damage jumps at fixed displacement, then a leg at fixed damage
+                W += 0.5 * (P_start + s.reaction()) * (s.lam - lam0)
+                before = p.stored_energy()
+                p.correct()
+                D += before - p.stored_energy()
+                lam0, P_start = s.lam, s.reaction()
+                res = s.solve(t, mode, reuse=True)
+                passes += 1
+                iterations += res.iterations
+                if not res.converged:
+                    break
+                p.update()
+            if not res.converged:
+                out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
+                break
+            P_eq, stored_eq = s.reaction(), p.stored_energy()
             p.advance()
             W += 0.5 * (P_start + P_eq) * (s.lam - lam0)
             # dissipation: the damage updates at fixed displacement, before and after
@@ -128,7 +151,7 @@ class Strip:
             out.displacement.append(s.lam)
             out.force.append(s.reaction())
             out.opening.append(s.opening())
-            out.iterations.append(res.iterations)
+            out.iterations.append(iterations)
             out.external_work.append(W)
             out.stored_energy.append(stored)
             out.dissipated.append(D)

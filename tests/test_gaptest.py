@@ -35,9 +35,20 @@ def test_quick_scene_runs_to_separation(shared_tmp):
     assert c[-1, 1] < 0.01 * s["P_max_N"]  # separation: force below 1% of P_max
     i_peak = int(np.argmax(c[:, 1]))
     assert np.diff(c[i_peak:, 0]).min() < 0  # the grip went back: a snap-back was passed
-    # G_f = W / (C0 H0), W the area under the whole curve (eq. 1)
-    W = np.sum(0.5 * (c[1:, 1] + c[:-1, 1]) * np.diff(c[:, 0])) + 0.5 * c[0, 1] * c[0, 0]
+    # the computed path's area, snap-back loops included
+    W_path = np.sum(0.5 * (c[1:, 1] + c[:-1, 1]) * np.diff(c[:, 0])) + 0.5 * c[0, 1] * c[0, 0]
+    assert s["W_path_J"] == pytest.approx(W_path, rel=1e-6)
+    # G_f = W / (C0 H0), W the area under the curve a displacement-controlled machine
+    # records (eq. 1): the snap-back becomes a drop at the largest travel, so W is the
+    # area under the force against the running maximum of the grip travel
+    lam = np.concatenate([[0.0], c[:, 0]])
+    P = np.concatenate([[0.0], c[:, 1]])
+    top = np.maximum.accumulate(lam)
+    new = np.diff(top) > 0
+    on_top = lam[:-1] >= top[:-1]  # the step starts at the largest travel: trapezoid
+    W = np.sum(np.where(on_top, 0.5 * (P[1:] + P[:-1]), P[1:])[new] * np.diff(top)[new])
     assert s["W_J"] == pytest.approx(W, rel=1e-6)
+    assert s["W_J"] > s["W_path_J"]  # the loop the machine cannot follow is not recovered
     assert s["G_f_J_m2"] == pytest.approx(W / (0.016 * 1.5e-3), rel=1e-6)
     assert (out / "fields.xdmf").exists() and (out / "summary.json").exists()
     if MPI.COMM_WORLD.rank == 0:

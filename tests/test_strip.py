@@ -124,3 +124,30 @@ def test_reaction_by_residual_action_is_the_traction_integral():
     assert path.force[-1] > 1e3
     assert traction == pytest.approx(path.force[-1], rel=1e-9)
     st.destroy()
+
+
+@pytest.mark.parametrize("scheme", ["staggered", "implex"])
+def test_staggered_steps_are_the_implicit_solution(bar, scheme):
+    """The snap-back bar again: each staggered step is the implicit solution, the exact
+    path to the passes' tolerance, where IMPL-EX's damage, extrapolated from the last two
+    steps, lags the band strain by about one step's increment."""
+    model, law, L, h, band = bar
+    st = Strip(model, width=2e-3, length=L, nx=1, ny=9, band=band, scheme=scheme,
+               kappa0=[law.eps_N0 + 1e-4])
+    E = model.params.yarn.E_N
+    # growing steps, so that the extrapolation is never exact
+    eps_b = np.concatenate([np.linspace(0.02, 0.40, 10), 0.40 + np.geomspace(5e-4, 0.03, 30)])
+    path = st.follow(list(eps_b * h), mode="opening", stagger_tolerance=1e-10)
+    assert path.converged, path.reason
+    k = np.maximum(eps_b, law.eps_N0 + 1e-4)  # the band's history, its initial value too
+    exact = _bar_stress(k, law, E) * eps_b / k
+    err = np.max(np.abs(np.array(path.force) / st.width - exact)) / exact.max()
+    if scheme == "staggered":
+        assert err < 1e-6
+        assert max(path.iterations) >= 2  # a pass was needed
+        W, S, D = (np.array(x) for x in (path.external_work, path.stored_energy,
+                                         path.dissipated))
+        assert np.max(np.abs(W - S - D)) < 5e-3 * W.max()
+    else:
+        assert err > 1e-3
+    st.destroy()
