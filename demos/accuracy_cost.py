@@ -1,8 +1,9 @@
 # # What accuracy costs: P_max and G_f against wall time, one setting at a time
 #
 # Each group varies one setting of the gap test from a base scene and keeps the rest:
-# crack-band element size, IMPL-EX step tolerance, quadrature degree, P1 / P2,
-# triad count (16, 8, 4 merged by weight) and strain measure. For each run: P_max,
+# crack-band element size, the step tolerance, the damage scheme (IMPL-EX alone or
+# corrected by staggered passes), quadrature degree, P1 / P2, triad count (16, 8, 4
+# merged by weight) and strain measure. For each run: P_max,
 # G_f, their error against the group's finest setting, dofs and wall time. Out come
 # `accuracy_cost.csv`, `accuracy_cost.md` and `pareto.png` (error against time).
 #
@@ -10,7 +11,7 @@
 #     python demos/accuracy_cost.py OUT --quick      # quick scene, two cheap groups (CI)
 #
 # Not in the study: plane stress against 3D (the gap test is 2D only) and a viscosity
-# (none is offered: IMPL-EX error control is the regularisation).
+# (none is offered: the step's damage-error control is the regularisation).
 
 import csv
 import sys
@@ -31,12 +32,13 @@ comm = MPI.COMM_WORLD
 # Groups: (name, scene key, values, the value taken as the finest)
 if quick:
     scene_file = here / "gap_test_quick.toml"
-    groups = [("band size [m]", "mesh.band_size", [2e-3, 1e-3], 1e-3),
-              ("damage tolerance", "solver.damage_tolerance", [0.2, 0.1], 0.1)]
+    groups = [("damage tolerance", "solver.damage_tolerance", [0.4, 0.2], 0.2),
+              ("scheme", "solver.scheme", ["implex", "staggered"], "staggered")]
 else:
     scene_file = here / "gap_test.toml"
     groups = [("band size [m]", "mesh.band_size", [2e-3, 1e-3, 5e-4], 5e-4),
-              ("damage tolerance", "solver.damage_tolerance", [0.2, 0.1, 0.05], 0.05),
+              ("damage tolerance", "solver.damage_tolerance", [0.4, 0.2, 0.1], 0.1),
+              ("scheme", "solver.scheme", ["implex", "staggered"], "staggered"),
               ("quadrature degree", "model.quadrature_degree", [1, 2], 2),
               ("Lagrange degree (quadrature 2)", "model.degree", [1, 2], 2),
               ("triad count", "model.triad_count", [4, 8, 16], 16),

@@ -211,7 +211,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     # energy on the converged path (see commit): external work of grip and clips, stored
     # energy, dissipation
     energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy() * H0,
-                  side_force=0.0, travel=0.0, P_eq=0.0, released_in_jumps=0.0, jumps=0)
+                  side_force=0.0, travel=0.0, P_eq=0.0, released_in_jumps=0.0, jumps=0,
+                  least_jump_release=math.inf)
     if ckpt is not None:
         checkpoint.restore(ckpt, gt, state, energy, saved)
     else:
@@ -249,8 +250,10 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         # energy along the converged path, each term by the trapezoid rule between steps
         # n and n+1: external work from the equilibrium reactions; dissipation
         # int Y d(omega) from the release Y(u) . (omega_n+1 - omega_n) at both ends,
-        # which is psi(u, kappa_n) - psi(u, kappa_n+1) since psi is linear in omega
-        external_n, dissipated_n = energy["external"], energy["dissipated"]
+        # which is psi(u, kappa_n) - psi(u, kappa_n+1) since psi is linear in omega.
+        # An unstable jump has no path between its ends: it dissipates what it releases,
+        # W_ext - delta psi, which must not be negative (counted apart)
+        external_n = energy["external"]
         P_eq = s.reaction() * H0
         side_force, travel = float(gt.sigma_scale.value) * sxx * H0, gt.clip_travel()
         energy["external"] += 0.5 * (energy["P_eq"] + P_eq) * (s.lam - state["lam_prev"]) \
@@ -260,13 +263,15 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         w_n = saved["w"] if saved else np.zeros_like(p.w.x.array)
         p.advance()
         psi = stored()
-        if p.has_history:
+        if jump:
+            released = energy["external"] - external_n - (psi - energy["stored"])
+            energy["dissipated"] += released
+            energy["released_in_jumps"] += released
+            energy["least_jump_release"] = min(energy["least_jump_release"], released)
+            energy["jumps"] += 1
+        elif p.has_history:
             energy["dissipated"] += 0.5 * ((energy["stored"] - stored(w=w_n))
                                            + (stored(kappa=kappa_n) - psi))
-        if jump:  # an unstable jump: what the balance misses is released in it
-            energy["released_in_jumps"] += (energy["external"] - external_n) \
-                - (psi - energy["stored"]) - (energy["dissipated"] - dissipated_n)
-            energy["jumps"] += 1
         energy["stored"] = psi
         state["step"] += 1
         P = s.reaction() * H0
@@ -343,8 +348,9 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                     strain=scene["model"]["strain"], external_work_J=energy["external"],
                     stored_energy_J=energy["stored"], dissipated_J=energy["dissipated"],
                     energy_balance_error=_balance(energy),
-                    energy_balance_error_resolved=_balance(energy, resolved=True),
                     energy_released_in_jumps_J=energy["released_in_jumps"],
+                    least_jump_release_J=(energy["least_jump_release"] if energy["jumps"]
+                                          else None),
                     n_unstable_jumps=energy["jumps"],
                     tail_under_grip_control_from_step=state["grip_tail_step"])
 
@@ -381,19 +387,16 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     return result
 
 
-def _balance(energy, resolved=False) -> float:
+def _balance(energy) -> float:
     """|W_ext - (stored + dissipated)| / W_ext (NaN without a potential or work).
 
-    ``resolved``: over the steps that follow the path, without the energy released in
-    unstable jumps (a quasi-static path has no balance across a jump).
+    Unstable jumps close the balance by construction (they dissipate what they release),
+    so this is the error over the steps that follow the path.
     """
     ext = energy["external"]
     if not ext or math.isnan(energy["stored"]):
         return math.nan
-    miss = ext - energy["stored"] - energy["dissipated"]
-    if resolved:
-        miss -= energy["released_in_jumps"]
-    return abs(miss) / abs(ext)
+    return abs(ext - energy["stored"] - energy["dissipated"]) / abs(ext)
 
 
 def _in_tail(state, sol) -> bool:
@@ -436,7 +439,7 @@ def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
         state["dtau"] = sol["initial_step"]
     tau, dtau, dtau_prev = state["tau"], state["dtau"], state["dtau_prev"]
     tol = sol["damage_tolerance"]
-    staggered = sol["scheme"] == "staggered"
+    staggered = sol["scheme"] == "staggered" and p.has_history
     while state["opening_steps"] < sol["max_steps"]:
         mode = state["mode"]
         w0 = p.w.x.array.copy()

@@ -55,12 +55,12 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
     },
     "solver": {
-        "scheme": "implex",  # implex | staggered | implicit
+        "scheme": "staggered",  # staggered | implex | implicit
         "control": "crack_opening",  # crack_opening | grip
         "initial_step": 2.0e-5,  # m of the control variable
         "min_step": 1.0e-9,  # m; a step cut below it stops the run (exit 3)
         "max_step": 2.0e-4,  # m
-        "damage_tolerance": 0.1,  # IMPL-EX: target max |omega_implicit - omega_extrapolated|
+        "damage_tolerance": 0.2,  # step control: max |omega_step - omega_predicted| target
         "stagger_tolerance": 1.0e-3,  # staggered: passes until max |delta omega| below this
         "max_staggers": 30,  # staggered: fixed-point passes per step before a cut
         "rtol": 1.0e-6,  # Newton: residual norm relative to the unconstrained one

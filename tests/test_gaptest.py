@@ -147,8 +147,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, text, key):
 def test_energy_balance_before_damage(shared_tmp):
     """External work (grip and clips) = stored energy while nothing has damaged, to 0.5%.
 
-    Needs a potential, so the geometric stage is off. After damage the IMPL-EX balance
-    leaves a gap (the energy the fixed-damage steps release, README), not tested here.
+    Needs a potential, so the geometric stage is off.
     """
     out = shared_tmp("energy")
     scene = load_scene(QUICK, ["model.geometric_stage=false", "loading.sigma_xx=384e3",
@@ -166,8 +165,35 @@ def test_energy_balance_before_damage(shared_tmp):
 
 
 @pytest.mark.serial
-@pytest.mark.xfail(strict=True, reason="measured: G_f 7914 -> 6134 J/m^2 (-22%), P_max "
-                   "61.4 -> 57.3 N from h_ref/2 to h_ref/4 (README, What accuracy costs)")
+@pytest.mark.serial
+def test_halving_the_step_tolerance_moves_P_max_and_G_f_below_2_percent(tmp_path):
+    """The method's own error (issue: < 2% when its step is halved), quick scene."""
+    s = [run_scene(load_scene(QUICK, [f"solver.damage_tolerance={t}"]), tmp_path / str(t))
+         for t in (0.2, 0.1)]
+    assert all(x["completed"] for x in s)
+    assert s[1]["n_steps"] > s[0]["n_steps"]  # the tolerance did shorten the steps
+    assert s[1]["P_max_N"] == pytest.approx(s[0]["P_max_N"], rel=0.02)
+    assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.02)
+
+
+def test_energy_balance_through_fracture(shared_tmp):
+    """To separation: external work = stored + dissipated within 0.5%, the dissipation
+    int Y d(omega) by the trapezoid rule along the path; the unstable jumps (steps no
+    smaller step resolves) release a non-negative energy, which they dissipate."""
+    out = shared_tmp("energy_fracture")
+    s = run_scene(load_scene(QUICK, ["model.geometric_stage=false"]), out)
+    assert s["completed"]
+    assert s["energy_balance_error"] < 5e-3
+    assert s["dissipated_J"] > 0.9 * s["external_work_J"]  # the work went into fracture
+    assert s["n_unstable_jumps"] > 0 and s["least_jump_release_J"] >= 0.0
+    # the balance checks the part the path resolves (measured: a quarter; yarn ruptures in
+    # the coarse band of this scene are snaps, README)
+    assert s["dissipated_J"] - s["energy_released_in_jumps_J"] > 0.1 * s["dissipated_J"]
+
+
+@pytest.mark.slow  # two reference runs, 4.5 min
+@pytest.mark.xfail(strict=True, reason="measured (staggered): G_f 8411 -> 6696 J/m^2 (-20%), "
+                   "P_max 56.9 -> 52.6 N from h_ref/2 to h_ref/4 (README, crack band)")
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     """Reference scene: G_f (and P_max) within 5% when the band is refined 2x, h_ref/2 ->
     h_ref/4 (4x, h_ref/8, is in demos/accuracy_cost.py: too long for CI)."""
