@@ -3,7 +3,9 @@
 Load sequence (design.md section 2): sigma_xx is ramped with the grips held, then held
 constant while the top grip moves in y. The opening phase is driven by the crack
 opening at the notch (indirect displacement control), so the grip displacement may
-snap back; damage is integrated by IMPL-EX with its error controlling the step.
+snap back; damage is integrated by IMPL-EX, corrected to the implicit step by staggered
+passes (solver.scheme), with the step's damage change against its predictor
+controlling the step size.
 """
 
 from __future__ import annotations
@@ -246,7 +248,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             arr[:] = old
         return psi
 
-    def commit(phase, res, err, cuts, passes=0, jump=False):
+    def commit(phase, res, err, cuts, passes=0, jump=False, unsettled=False):
         # energy along the converged path, each term by the trapezoid rule between steps
         # n and n+1: external work from the equilibrium reactions; dissipation
         # int Y d(omega) from the release Y(u) . (omega_n+1 - omega_n) at both ends,
@@ -261,7 +263,10 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         energy.update(P_eq=P_eq, side_force=side_force, travel=travel)
         kappa_n = p.kappa_old.x.array.copy() if p.has_history else None
         w_n = saved["w"] if saved else np.zeros_like(p.w.x.array)
-        p.advance()
+        # passes that did not settle: the state is in equilibrium with the last pass's
+        # history, not with its own (committing that would start the next step far from
+        # equilibrium, where Newton inverts cells); the next step's passes go on from it
+        p.advance(equilibrium=unsettled)
         psi = stored()
         if jump:
             released = energy["external"] - external_n - (psi - energy["stored"])
@@ -503,8 +508,9 @@ def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
                                     f"({res.reason})")
         tau += dtau
         res.iterations += spent  # the cost of the step, rejected attempts included
-        jump = err_pred > 2 * tol or (staggered and err > sol["stagger_tolerance"])
-        P = commit("opening", res, err, cuts, passes, jump)
+        unsettled = staggered and err > sol["stagger_tolerance"]
+        jump = err_pred > 2 * tol or unsettled
+        P = commit("opening", res, err, cuts, passes, jump, unsettled)
         dtau_prev = dtau
         # the predictor's error sets the next step (staggered: it keeps the passes few)
         grow = 2.0 if err_pred == 0 else min(2.0, max(0.5, 0.9 * tol / err_pred))

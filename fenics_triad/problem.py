@@ -241,8 +241,14 @@ class TriadProblem:
         if self.has_history:
             self.kappa_trial.x.array[:] = self.kappa_new
 
-    def advance(self) -> None:
-        """Commit the converged step: kappa_n-1 <- kappa_n <- kappa_new."""
+    def advance(self, equilibrium: bool = False) -> None:
+        """Commit the converged step: kappa_n-1 <- kappa_n <- kappa_new.
+
+        ``equilibrium``: commit the history in the forms instead (kappa_trial), the one the
+        state is in equilibrium with, for a step whose staggered passes did not settle.
+        """
+        if self.has_history and equilibrium:
+            self.kappa_new[:] = np.maximum(self.kappa_trial.x.array, self.kappa_old.x.array)
         if self.has_history:
             self.kappa_prev.x.array[:] = self.kappa_old.x.array
             self.kappa_old.x.array[:] = self.kappa_new
