@@ -168,7 +168,8 @@ def test_energy_balance_before_damage(shared_tmp):
 @pytest.mark.serial
 def test_halving_the_step_tolerance_moves_P_max_and_G_f_below_2_percent(tmp_path):
     """The method's own error (issue: < 2% when its step is halved), quick scene."""
-    s = [run_scene(load_scene(QUICK, [f"solver.damage_tolerance={t}"]), tmp_path / str(t))
+    s = [run_scene(load_scene(QUICK, ['solver.scheme="staggered"', "solver.stagger_tolerance=3e-3",
+                                      f"solver.damage_tolerance={t}"]), tmp_path / str(t))
          for t in (0.2, 0.1)]
     assert all(x["completed"] for x in s)
     assert s[1]["n_steps"] > s[0]["n_steps"]  # the tolerance did shorten the steps
@@ -181,7 +182,8 @@ def test_energy_balance_through_fracture(shared_tmp):
     int Y d(omega) by the trapezoid rule along the path; the unstable jumps (steps no
     smaller step resolves) release a non-negative energy, which they dissipate."""
     out = shared_tmp("energy_fracture")
-    s = run_scene(load_scene(QUICK, ["model.geometric_stage=false"]), out)
+    s = run_scene(load_scene(QUICK, ["model.geometric_stage=false", 'solver.scheme="staggered"',
+                                     "solver.stagger_tolerance=3e-3"]), out)
     assert s["completed"]
     assert s["energy_balance_error"] < 5e-3
     assert s["dissipated_J"] > 0.9 * s["external_work_J"]  # the work went into fracture
@@ -192,8 +194,8 @@ def test_energy_balance_through_fracture(shared_tmp):
 
 
 @pytest.mark.slow  # two reference runs, 4.5 min
-@pytest.mark.xfail(strict=True, reason="measured (staggered): G_f 8411 -> 6696 J/m^2 (-20%), "
-                   "P_max 56.9 -> 52.6 N from h_ref/2 to h_ref/4 (README, crack band)")
+@pytest.mark.xfail(strict=True, reason="measured (staggered): G_f 8404 -> 6689 J/m^2 (-20%), "
+                   "P_max 56.9 -> 52.2 N from h_ref/2 to h_ref/4 (README, crack band)")
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     """Reference scene: G_f (and P_max) within 5% when the band is refined 2x, h_ref/2 ->
     h_ref/4 (4x, h_ref/8, is in demos/accuracy_cost.py: too long for CI)."""
