@@ -413,9 +413,9 @@ def _in_tail(state, sol) -> bool:
 
 def _stagger(gt: GapTest, target, mode, correct, sol, res, err, too_far):
     """Fixed-point passes on the history until damage changes by at most
-    solver.stagger_tolerance per pass, or until ``too_far(kappa)`` says the step has moved
-    too far from its predictor for its size; returns (result with the total iterations,
-    last change, passes)."""
+    solver.stagger_tolerance per pass, or until ``too_far()`` says the step has moved too
+    far from its predictor for its size; returns (result with the total iterations, last
+    change, passes)."""
     p, s = gt.problem, gt.solver
     iterations, passes = res.iterations, 0
     while err > sol["stagger_tolerance"] and passes < sol["max_staggers"]:
