@@ -469,12 +469,17 @@ def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
                 ok = within(err_pred)
                 if ok and staggered:
                     kappa_pred = p.kappa_trial.x.array.copy()
+                    omega_pred = p.damage_values(kappa_pred)
+
+                    def moved(k=kappa_pred, o=omega_pred):  # from the predictor, so far
+                        return p.damage_change(k, o)
+
                     # a step that the passes carry beyond the tolerance is cut at once
                     res, err, passes = _stagger(gt, tau + dtau, mode, correct, sol, res, err,
-                                                lambda k=kappa_pred: not within(p.damage_change(k)))
+                                                lambda: not within(moved()))
                     if res.converged:
                         # the predictor's error against the converged (implicit) state
-                        err_pred = p.damage_change(kappa_pred)
+                        err_pred = moved()
                         ok = within(err_pred)
                         # passes that do not settle: the same rule
                         settled = err <= sol["stagger_tolerance"] or err > 0.75 * stag_cut

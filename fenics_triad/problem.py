@@ -226,9 +226,11 @@ class TriadProblem:
             return 0.0
         return self.damage_change(self.kappa_trial.x.array)
 
-    def damage_change(self, kappa: np.ndarray) -> float:
-        """Largest |omega(kappa_new) - omega(kappa)| over all points and mechanisms."""
-        d = np.abs(self.damage_values(self.kappa_new) - self.damage_values(kappa))
+    def damage_change(self, kappa: np.ndarray, damage: np.ndarray | None = None) -> float:
+        """Largest |omega(kappa_new) - omega(kappa)| over all points and mechanisms
+        (``damage``: omega(kappa) already evaluated)."""
+        omega = self.damage_values(kappa) if damage is None else damage
+        d = np.abs(self.damage_values(self.kappa_new) - omega)
         return self.mesh.comm.allreduce(float(d.max()) if d.size else 0.0, op=MPI.MAX)
 
     def correct(self) -> None:
