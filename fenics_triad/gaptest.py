@@ -411,28 +411,6 @@ def _in_tail(state, sol) -> bool:
             and state["P_prev"] < sol["tail_grip_fraction"] * state["P_max"])
 
 
-def _stagger(gt: GapTest, target, mode, correct, sol, res, err, too_far):
-    """Fixed-point passes on the history until damage changes by at most
-    solver.stagger_tolerance per pass, or until ``too_far()`` says the step has moved too
-    far from its predictor for its size; returns (result with the total iterations, last
-    change, passes)."""
-    p, s = gt.problem, gt.solver
-    iterations, passes = res.iterations, 0
-    while err > sol["stagger_tolerance"] and passes < sol["max_staggers"]:
-        if too_far():
-            break
-        correct()
-        res = s.solve(target, mode, reuse=True)
-        passes += 1
-        iterations += res.iterations
-        if not res.converged:
-            break
-        p.update()
-        err = p.implex_error()
-    res.iterations = iterations
-    return res, err, passes
-
-
 def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
                    save_checkpoint) -> str:
     p, s = gt.problem, gt.solver
@@ -475,8 +453,9 @@ def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
                         return p.damage_change(k, o)
 
                     # a step that the passes carry beyond the tolerance is cut at once
-                    res, err, passes = _stagger(gt, tau + dtau, mode, correct, sol, res, err,
-                                                lambda: not within(moved()))
+                    res, err, passes = s.stagger(tau + dtau, mode, sol["stagger_tolerance"],
+                                                 sol["max_staggers"], res, err, correct,
+                                                 lambda: not within(moved()))
                     if res.converged:
                         # the predictor's error against the converged (implicit) state
                         err_pred = moved()

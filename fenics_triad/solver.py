@@ -151,6 +151,30 @@ class BorderedNewton:
             fresh = True  # _update assembled the residual of the accepted state
         return NewtonResult(False, self.max_iterations, rnorm, "no convergence")
 
+    def stagger(self, target: float, mode: str, tolerance: float, max_passes: int,
+                res: NewtonResult, err: float, correct=None, stop=None):
+        """Staggered passes after a converged solve at fixed history (``res``, ``err`` its
+        damage change): ``correct()`` (default: the problem's) moves the history to the
+        implicit one, then a modified-Newton solve, until a pass changes damage by at
+        most ``tolerance``, ``max_passes`` are spent, a solve fails or ``stop()`` says so.
+
+        Returns (result with the iterations of all passes, last change, passes).
+        """
+        p = self.p
+        correct = correct or p.correct
+        iterations, passes = res.iterations, 0
+        while err > tolerance and passes < max_passes and not (stop and stop()):
+            correct()
+            res = self.solve(target, mode, reuse=True)
+            passes += 1
+            iterations += res.iterations
+            if not res.converged:
+                break
+            p.update()
+            err = p.implex_error()
+        res.iterations = iterations
+        return res, err, passes
+
     def _update(self, w, dlam: float, backtracks: int = 6) -> bool:
         """w += a (d2 + dlam d1), halving a while the trial state is NaN/Inf or inverted.
 

@@ -120,23 +120,22 @@ class Strip:
                 out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
                 break
             p.update()
-            passes, iterations = 0, res.iterations
-            while p.scheme == "staggered" and p.implex_error() > stagger_tolerance:
-                if passes == max_staggers:
+            if p.scheme == "staggered":
+
+                def correct():
+                    # a pass: the damage jumps at fixed displacement, then a leg at fixed
+                    # damage (its work is booked at the next pass or after the step)
+                    nonlocal W, D, lam0, P_start
+                    W += 0.5 * (P_start + s.reaction()) * (s.lam - lam0)
+                    before = p.stored_energy()
+                    p.correct()
+                    D += before - p.stored_energy()
+                    lam0, P_start = s.lam, s.reaction()
+
+                res, err, _ = s.stagger(t, mode, stagger_tolerance, max_staggers, res,
+                                        p.implex_error(), correct)
+                if res.converged and err > stagger_tolerance:
                     res.converged, res.reason = False, "staggered passes do not settle"
-                    break
-                # a pass: the damage jumps at fixed displacement, then a leg at fixed damage
-                W += 0.5 * (P_start + s.reaction()) * (s.lam - lam0)
-                before = p.stored_energy()
-                p.correct()
-                D += before - p.stored_energy()
-                lam0, P_start = s.lam, s.reaction()
-                res = s.solve(t, mode, reuse=True)
-                passes += 1
-                iterations += res.iterations
-                if not res.converged:
-                    break
-                p.update()
             if not res.converged:
                 out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
                 break
@@ -151,7 +150,7 @@ class Strip:
             out.displacement.append(s.lam)
             out.force.append(s.reaction())
             out.opening.append(s.opening())
-            out.iterations.append(iterations)
+            out.iterations.append(res.iterations)
             out.external_work.append(W)
             out.stored_energy.append(stored)
             out.dissipated.append(D)
