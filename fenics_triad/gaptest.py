@@ -227,14 +227,6 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     def save_checkpoint():
         checkpoint.write(out, gt, state, energy, saved)
 
-    def predict(ratio):
-        """IMPL-EX predictor at the last converged state (the start of a step or a retry)."""
-        p.extrapolate(ratio)
-
-    def correct():
-        """Staggered pass: the history in the forms moves to the implicit one."""
-        p.correct()
-
     def stored(w=None, kappa=None):
         """Stored energy (J) at state w and history kappa (None: the current ones)."""
         keep = []
@@ -366,7 +358,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             n = load["ramp_steps"]
             for i in range(state["ramp_done"] + 1, n + 1):
                 gt.sigma_scale.value = i / n
-                predict(0.0)
+                p.extrapolate(0.0)
                 res = s.solve(0.0, "grip")
                 if not res.converged:
                     raise SolverStopped(f"side load: the specimen cannot carry sigma_xx = "
@@ -376,7 +368,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                 commit("ramp", res, 0.0, 0)
                 state["ramp_done"] = i
                 save_checkpoint()
-        reason = _opening_phase(gt, scene, commit, predict, correct, state, save_checkpoint)
+        reason = _opening_phase(gt, scene, commit, state, save_checkpoint)
         completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
@@ -411,8 +403,7 @@ def _in_tail(state, sol) -> bool:
             and state["P_prev"] < sol["tail_grip_fraction"] * state["P_max"])
 
 
-def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
-                   save_checkpoint) -> str:
+def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
     if state.get("mode") is None:
@@ -429,7 +420,8 @@ def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
         lam0 = s.lam
         cuts, err_cut, stag_cut, spent = 0, math.inf, math.inf, 0
         while True:
-            predict(0.0 if dtau_prev is None else dtau / dtau_prev)
+            # IMPL-EX predictor from the last converged state (a step or its retry)
+            p.extrapolate(0.0 if dtau_prev is None else dtau / dtau_prev)
             res = s.solve(tau + dtau, mode)
             err = err_pred = 0.0
             passes = 0
@@ -454,8 +446,8 @@ def _opening_phase(gt: GapTest, scene, commit, predict, correct, state,
 
                     # a step that the passes carry beyond the tolerance is cut at once
                     res, err, passes = s.stagger(tau + dtau, mode, sol["stagger_tolerance"],
-                                                 sol["max_staggers"], res, err, correct,
-                                                 lambda: not within(moved()))
+                                                 sol["max_staggers"], res, err,
+                                                 stop=lambda: not within(moved()))
                     if res.converged:
                         # the predictor's error against the converged (implicit) state
                         err_pred = moved()
