@@ -163,6 +163,14 @@ def cell_size(msh, cells) -> np.ndarray:
     return cpp.mesh.h(getattr(msh, "_mesh", msh), tdim, cells)
 
 
+def cell_nodes(msh) -> np.ndarray:
+    """Geometry node coordinates of the local cells, shape (cells, nodes per cell, 3)."""
+    dm = msh.geometry.dofmap
+    if hasattr(dm, "array"):  # 0.5.2: an AdjacencyList
+        dm = dm.array.reshape(-1, dm.offsets[1] - dm.offsets[0])
+    return msh.geometry.x[np.asarray(dm)]
+
+
 def model_to_mesh(model, comm, rank: int, gdim: int):
     """gmsh model -> (mesh, cell_tags, facet_tags)."""
     from dolfinx.io import gmshio

@@ -72,7 +72,8 @@ class GapTest:
         ratio = None
         if m["crack_band"] and self.model.effects.any_damage:
             band = _band_cells(msh, scene["mesh"]["band_height"])
-            ratio, h_band = crack_band_ratio(msh, self.h_ref, band)
+            # the crack runs along the ligament (x): its band is as wide as a cell is in y
+            ratio, h_band = crack_band_ratio(msh, self.h_ref, band, normal_axis=1)
             if h_band > self.h_ref * (1 + 1e-9):
                 raise InputError("mesh.band_size",
                                  f"cells in the crack band reach h = {h_band:.3g} m > "

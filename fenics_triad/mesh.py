@@ -1,9 +1,14 @@
 """Mesh of the gap-test specimen: gmsh geometry, crack-band refinement, physical groups.
 
 The full centre-notched specimen, x in [-W/2, W/2], y in [-L/2, L/2], with a slot of
-length C0 and width w_n along x at its centre. Element size is ``band_size`` for
-|y| < band_height/2 and ``far_size`` elsewhere. Facet tags are the constants below; the
-clip edges (LEFT, RIGHT) carry the sigma_xx traction, SIDE_FREE is the rest of the sides.
+length C0 and width w_n along x at its centre. Cells have size ``band_size`` in the band
+|y| < band_height/2 and grade to ``far_size`` outside it. In the band the two ligaments
+(from one cell beyond the notch tips to the sides) are structured: rows of right
+triangles, with one row of height ``band_size`` centred on the crack line y = 0, so a
+straight crack localises in a band of exactly that width whatever the refinement. The
+rest (around the slot, and outside the band) is unstructured. Facet tags are the
+constants below; the clip edges (LEFT, RIGHT) carry the sigma_xx traction, SIDE_FREE is
+the rest of the sides.
 """
 
 from __future__ import annotations
@@ -15,21 +20,32 @@ from mpi4py import MPI
 from . import compat
 from .errors import InputError
 
-__all__ = ["BOTTOM", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "build_gap_test_model",
-           "gap_test_mesh"]
+__all__ = ["BOTTOM", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "band_levels",
+           "build_gap_test_model", "gap_test_mesh"]
 
 BOTTOM, TOP, LEFT, RIGHT, NOTCH, SIDE_FREE = 1, 2, 3, 4, 5, 6
 
 
-def _side_segments(L, clip_extent, clip_gap, gauge):
-    """y break points of one side, bottom to top, and whether each segment is under a clip.
+def _side_levels(L, clip_extent, clip_gap, gauge):
+    """y break points of one side, bottom to top: grips, clip ends, ligament-end gauges.
 
     The clips cover clip_gap/2 <= |y| <= clip_extent * L/2 (L/2 = half the gauge height);
     points at y = +-gauge are the ligament-end opening gauges.
     """
     e, gp = clip_extent * L, clip_gap / 2
-    ys = sorted({-L, -e, -gauge, gauge, e, L} | ({-gp, gp} if gp > 0 else set()))
-    return ys, [gp - 1e-15 <= abs(0.5 * (a + b)) <= e + 1e-15 for a, b in zip(ys, ys[1:])]
+    return sorted({-L, -e, -gauge, gauge, e, L} | ({-gp, gp} if gp > 0 else set()))
+
+
+def band_levels(band_size, band_height, side_levels=()):
+    """Row boundaries of the structured band, bottom to top.
+
+    A central row |y| <= band_size/2 on the crack line, then rows of about band_size to
+    |y| = band_height/2, through the side break points inside the band (clip ends).
+    """
+    s, b = band_size, band_height / 2
+    inner = sorted({abs(y) for y in side_levels if s / 2 < abs(y) < b * (1 - 1e-12)})
+    up = [s / 2, *inner, b]
+    return [-y for y in reversed(up)] + up
 
 
 def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_width=0.5e-3,
@@ -40,36 +56,76 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
 
     geo = gmsh.model.geo
     W, L, c, w = width / 2, height / 2, notch_length / 2, notch_width / 2
-    ys, clipped = _side_segments(L, clip_extent, clip_gap, band_height / 2)
-    right = [(W, y) for y in ys]
-    left = [(-W, y) for y in reversed(ys)]
-    po = [geo.addPoint(x, y, 0) for x, y in right + left]
-    n = len(po)
-    lo = [geo.addLine(po[i], po[(i + 1) % n]) for i in range(n)]
-    k = len(ys) - 1  # segments per side
-    right_lines, top, left_lines, bottom = lo[:k], lo[k], lo[k + 1:2 * k + 1], lo[2 * k + 1]
-    # slot, with points at x = 0 on both faces: the crack-opening gauge
-    pn = [geo.addPoint(x, y, 0) for x, y in [(-c, -w), (0, -w), (c, -w), (c, w), (0, w), (-c, w)]]
-    ln = [geo.addLine(pn[i], pn[(i + 1) % 6]) for i in range(6)]
-    outer, inner = geo.addCurveLoop(lo), geo.addCurveLoop(ln)
-    surf = geo.addPlaneSurface([outer, inner])
+    s, b = band_size, band_height / 2
+    x0 = c + s  # the structured ligaments start one cell beyond the notch tips
+    sides = _side_levels(L, clip_extent, clip_gap, b)
+    rows = band_levels(s, band_height, sides)
+    ys = sorted(set(sides) | set(rows))
+    points, lines = {}, {}
+
+    def point(x, y):
+        key = (round(x, 12), round(y, 12))
+        if key not in points:
+            points[key] = geo.addPoint(x, y, 0)
+        return points[key]
+
+    def line(p, q):  # p, q: (x, y); one curve per pair, reversed as a negative tag
+        a, z = point(*p), point(*q)
+        if (z, a) in lines:
+            return -lines[(z, a)]
+        if (a, z) not in lines:
+            lines[(a, z)] = geo.addLine(a, z)
+        return lines[(a, z)]
+
+    def chain(xy):  # the lines through a list of points
+        return [line(p, q) for p, q in zip(xy, xy[1:])]
+
+    def divisions(length):
+        return max(1, round(length / s))
+
+    surfaces, structured = [], []
+    for sign in (1, -1):  # the right and the left ligament
+        for y_lo, y_hi in zip(rows, rows[1:]):
+            corners = [(sign * x0, y_lo), (sign * W, y_lo), (sign * W, y_hi), (sign * x0, y_hi)]
+            loop = chain(corners + corners[:1])
+            for k, ln in enumerate(loop):  # horizontal, vertical, horizontal, vertical
+                n = divisions(W - x0) if k % 2 == 0 else divisions(y_hi - y_lo)
+                geo.mesh.setTransfiniteCurve(abs(ln), n + 1)
+            surf = geo.addPlaneSurface([geo.addCurveLoop(loop)])
+            structured.append((surf, [point(*p) for p in corners]))
+    # the slot, with points at x = 0 on both faces: the crack-opening gauge
+    slot = [(-c, -w), (0, -w), (c, -w), (c, w), (0, w), (-c, w)]
+    notch = chain(slot + slot[:1])
+    core = ([(-x0, -b), (x0, -b)] + [(x0, y) for y in rows[1:]] + [(-x0, b)]
+            + [(-x0, y) for y in reversed(rows[:-1])])
+    surfaces.append(geo.addPlaneSurface([geo.addCurveLoop(chain(core)),
+                                         geo.addCurveLoop(notch)]))
+    for sign in (1, -1):  # the parts outside the band, above and below it
+        ly = [y for y in ys if sign * y >= b * (1 - 1e-12)][::sign]
+        edge = [(-W, sign * b), (-x0, sign * b), (x0, sign * b)]
+        loop = edge + [(W, y) for y in ly] + [(-W, y) for y in reversed(ly)]  # closed
+        surfaces.append(geo.addPlaneSurface([geo.addCurveLoop(chain(loop[::sign]))]))
+    for surf, corners in structured:
+        geo.mesh.setTransfiniteSurface(surf, "Alternate", corners)
     geo.synchronize()
-    gmsh.model.addPhysicalGroup(2, [surf], 1)
-    free = [ln_ for ln_, cl in zip(right_lines, clipped) if not cl]
-    free += [ln_ for ln_, cl in zip(left_lines, reversed(clipped)) if not cl]
-    groups = [(BOTTOM, [bottom]), (TOP, [top]), (NOTCH, ln),
-              (RIGHT, [ln_ for ln_, cl in zip(right_lines, clipped) if cl]),
-              (LEFT, [ln_ for ln_, cl in zip(left_lines, reversed(clipped)) if cl])]
-    if free:
-        groups.append((SIDE_FREE, free))
-    for tag, lines in groups:
-        gmsh.model.addPhysicalGroup(1, lines, tag)
+    gmsh.model.addPhysicalGroup(2, surfaces + [sf for sf, _ in structured], 1)
+    e, gp = clip_extent * L, clip_gap / 2
+    side = {RIGHT: [], LEFT: [], SIDE_FREE: []}
+    for y_lo, y_hi in zip(ys, ys[1:]):
+        clipped = gp - 1e-15 <= abs(0.5 * (y_lo + y_hi)) <= e + 1e-15
+        side[RIGHT if clipped else SIDE_FREE].append(abs(line((W, y_lo), (W, y_hi))))
+        side[LEFT if clipped else SIDE_FREE].append(abs(line((-W, y_lo), (-W, y_hi))))
+    groups = {BOTTOM: [abs(line((-W, -L), (W, -L)))], TOP: [abs(line((W, L), (-W, L)))],
+              NOTCH: [abs(t) for t in notch], **side}
+    for tag, tags in groups.items():
+        if tags:
+            gmsh.model.addPhysicalGroup(1, tags, tag)
     f = gmsh.model.mesh.field
     box = f.add("Box")
     f.setNumber(box, "VIn", band_size)
     f.setNumber(box, "VOut", far_size)
-    for k, v in (("XMin", -W - 1), ("XMax", W + 1), ("YMin", -band_height / 2),
-                 ("YMax", band_height / 2), ("Thickness", band_height)):
+    for k, v in (("XMin", -W - 1), ("XMax", W + 1), ("YMin", -b), ("YMax", b),
+                 ("Thickness", band_height)):
         f.setNumber(box, k, v)
     f.setAsBackgroundMesh(box)
     for opt in ("MeshSizeExtendFromBoundary", "MeshSizeFromPoints", "MeshSizeFromCurvature"):

@@ -34,15 +34,22 @@ __all__ = ["SCHEMES", "TriadProblem", "crack_band_ratio"]
 SCHEMES = ("implex", "staggered", "implicit")
 
 
-def crack_band_ratio(msh, h_ref: float, band_cells=None):
-    """DG0 field r = min(h / h_ref, 1) with h the cell size (longest edge).
+def crack_band_ratio(msh, h_ref: float, band_cells=None, normal_axis=None):
+    """DG0 field r = min(h / h_ref, 1) with h the width of each cell across the crack.
 
+    h is the cell's extent along coordinate ``normal_axis`` (the expected crack's normal:
+    a crack through a row of cells localises in a band that wide), or its longest edge
+    when the crack's direction is not known (``None``).
     Returns (r, h_max_band): the field and the largest h among ``band_cells``.
     """
     V0 = compat.scalar_space(msh, "DG", 0)
     r = fem.Function(V0, name="crack_band_ratio")
     n = compat.num_local_cells(msh)
-    h = compat.cell_size(msh, np.arange(n, dtype=np.int32))
+    if normal_axis is None:
+        h = compat.cell_size(msh, np.arange(n, dtype=np.int32))
+    else:
+        x = compat.cell_nodes(msh)[:n, :, normal_axis]
+        h = x.max(axis=1) - x.min(axis=1)
     r.x.array[compat.cell_dofs(V0)[:, 0]] = np.minimum(h / h_ref, 1.0)
     hb = h[band_cells] if band_cells is not None else h
     h_band = msh.comm.allreduce(float(hb.max()) if hb.size else 0.0, op=MPI.MAX)

@@ -31,7 +31,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
     "mesh": {
         "file": "",  # a user mesh (.msh with the same physical groups); "" = generate
         "far_size": 4.0e-3,  # m
-        "band_size": 1.0e-3,  # m, element size in the crack band
+        "band_size": 1.0e-3,  # m, cell size in the band, = the height of its crack row
         "band_height": 8.0e-3,  # m, height of the refined band around y = 0
     },
     "loading": {
@@ -158,6 +158,9 @@ def _check(s: dict, source: str) -> None:
         raise InputError("geometry.clip_extent", "must be in (0, 1]", source)
     if not 0 <= g["clip_gap"] < g["clip_extent"] * g["height"]:
         raise InputError("geometry.clip_gap", "must be in [0, clip_extent * height)", source)
+    if 0 < g["clip_gap"] < m["band_size"]:
+        raise InputError("geometry.clip_gap", "must be 0 or at least mesh.band_size (the clips "
+                         "end on a row boundary of the band, outside its crack row)", source)
     if m["band_size"] > m["far_size"]:
         raise InputError("mesh.band_size", "must not exceed mesh.far_size", source)
     sol = s["solver"]

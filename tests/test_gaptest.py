@@ -125,6 +125,7 @@ BAD = [
     ("[loading]\nsigma_xx = \"2 * 384e3\"\n", "loading.sigma_xx"),  # data, not code
     ("[geometry]\nnotch_length = 0.05\nwidth = 0.05\n", "geometry.notch_length"),
     ("[solver]\nrtol = 0\n", "solver.rtol"),
+    ("[geometry]\nclip_gap = 5.0e-4\n", "geometry.clip_gap"),  # clip end inside the crack row
 ]
 
 
@@ -182,13 +183,17 @@ def test_energy_balance_through_fracture(shared_tmp):
     int Y d(omega) by the trapezoid rule along the path; the unstable jumps (steps no
     smaller step resolves) release a non-negative energy, which they dissipate."""
     out = shared_tmp("energy_fracture")
+    # max_step halved: the step control bounds the predictor's error, not the damage
+    # increment whose Y d(omega) the trapezoid rule integrates (measured with the structured
+    # band: 0.50% at 5e-4, 0.35% at 2.5e-4)
     s = run_scene(load_scene(QUICK, ["model.geometric_stage=false", 'solver.scheme="staggered"',
-                                     "solver.stagger_tolerance=3e-3"]), out)
+                                     "solver.stagger_tolerance=3e-3", "solver.max_step=2.5e-4"]),
+                  out)
     assert s["completed"]
     assert s["energy_balance_error"] < 5e-3
     assert s["dissipated_J"] > 0.9 * s["external_work_J"]  # the work went into fracture
     assert s["n_unstable_jumps"] > 0 and s["least_jump_release_J"] >= 0.0
-    # the balance checks the part the path resolves (measured: a quarter; yarn ruptures in
+    # the balance checks the part the path resolves (measured: a sixth; yarn ruptures in
     # the coarse band of this scene are snaps, README)
     assert s["dissipated_J"] - s["energy_released_in_jumps_J"] > 0.1 * s["dissipated_J"]
 

@@ -1,0 +1,73 @@
+"""The generated specimen: areas and boundary lengths, the structured crack row, the band ratio.
+
+Each check sums over the partition, so it runs serially and on 2 ranks.
+"""
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem
+
+from fenics_triad import compat
+from fenics_triad.mesh import BOTTOM, LEFT, NOTCH, RIGHT, SIDE_FREE, TOP, gap_test_mesh
+from fenics_triad.problem import crack_band_ratio
+from fenics_triad.scene import validate_scene
+
+SCENE = {"geometry": {"clip_gap": 8e-3, "clip_extent": 0.6},
+         "mesh": {"band_size": 1e-3, "far_size": 5e-3}}
+
+
+@pytest.fixture(scope="module")
+def specimen():
+    scene = validate_scene(SCENE)
+    msh, facets = gap_test_mesh(scene)
+    return scene, msh, facets
+
+
+def _integral(form):
+    return MPI.COMM_WORLD.allreduce(fem.assemble_scalar(compat.form(form)), op=MPI.SUM)
+
+
+def test_areas_and_boundary_lengths(specimen):
+    scene, msh, facets = specimen
+    g = scene["geometry"]
+    W, L, c0, wn = g["width"], g["height"], g["notch_length"], g["notch_width"]
+    one = fem.Constant(msh, compat.ScalarType(1.0))
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
+    assert _integral(one * ufl.dx(domain=msh)) == pytest.approx(W * L - c0 * wn, rel=1e-12)
+    clipped = g["clip_extent"] * L - g["clip_gap"]  # per side
+    for tag, length in ((BOTTOM, W), (TOP, W), (LEFT, clipped), (RIGHT, clipped),
+                        (SIDE_FREE, 2 * (L - clipped)), (NOTCH, 2 * (c0 + wn))):
+        assert _integral(one * ds(tag)) == pytest.approx(length, rel=1e-12), tag
+
+
+def test_crack_row_is_one_structured_row_of_band_size(specimen):
+    """Beyond the notch tips, cells whose centroid lies in |y| < s/2 are exactly one
+    row of height s (right triangles with legs s), across the whole ligament."""
+    scene, msh, _ = specimen
+    s, W = scene["mesh"]["band_size"], scene["geometry"]["width"]
+    x0 = scene["geometry"]["notch_length"] / 2 + s  # where the structured ligament starts
+    n = msh.topology.index_map(2).size_local
+    nodes = compat.cell_nodes(msh)[:n]
+    centre = nodes.mean(axis=1)
+    row = (np.abs(centre[:, 1]) < s / 2) & (np.abs(centre[:, 0]) > x0)
+    dy = np.ptp(nodes[row, :, 1], axis=1)
+    dx = np.ptp(nodes[row, :, 0], axis=1)
+    assert np.allclose(dy, s, rtol=1e-9) and np.allclose(dx, s, rtol=1e-9)
+    area = MPI.COMM_WORLD.allreduce(float(0.5 * (dx * dy).sum()), op=MPI.SUM)
+    assert area == pytest.approx(2 * (W / 2 - x0) * s, rel=1e-9)  # the row fills both ligaments
+
+
+def test_band_ratio_is_the_row_height_over_h_ref(specimen):
+    scene, msh, _ = specimen
+    s, h_ref = scene["mesh"]["band_size"], scene["geometry"]["stitch_width"]
+    r, h_band = crack_band_ratio(msh, h_ref, normal_axis=1)
+    n = msh.topology.index_map(2).size_local
+    centre = compat.cell_nodes(msh)[:n].mean(axis=1)
+    row = np.abs(centre[:, 1]) < s / 2
+    values = r.x.array[compat.cell_dofs(r.function_space)[:n, 0]]
+    assert np.allclose(values[row & (np.abs(centre[:, 0]) > 0.5 * scene["geometry"]["notch_length"]
+                                     + s)], s / h_ref, rtol=1e-9)
+    assert np.all(values <= 1.0) and h_band > s  # far cells exceed h_ref and are capped
