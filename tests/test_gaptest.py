@@ -90,6 +90,15 @@ def _check_fields(out, s, curve):
             w = data(name, -1)
             assert w.min() >= 0.0 and w.max() <= 1.0
         assert data("omega_yarn_max", -1).max() >= 0.99  # separated: ruptured yarns
+        # beyond the tips the crack is the structured row |y| < s/2, all of it broken and
+        # nothing else (a crack wandering off the row fails this)
+        t = np.asarray(h5["/Mesh/mesh/topology"])
+        centre, p = x[t].mean(axis=1), x[t][:, :, :2]
+        area = 0.5 * np.abs(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+        band, x0 = 2e-3, 0.008 + 2e-3  # the quick scene's band_size; notch tip + one cell
+        broken = (data("omega_matrix", -1)[:, 0] > 0.99) & (np.abs(centre[:, 0]) > x0)
+        assert np.abs(centre[broken, 1]).max() < band / 2
+        assert area[broken].sum() == pytest.approx(2 * (0.025 - x0) * band, rel=1e-9)
 
 
 @pytest.mark.serial
@@ -198,9 +207,10 @@ def test_energy_balance_through_fracture(shared_tmp):
     assert s["dissipated_J"] - s["energy_released_in_jumps_J"] > 0.1 * s["dissipated_J"]
 
 
-@pytest.mark.slow  # two reference runs, 4.5 min
-@pytest.mark.xfail(strict=True, reason="measured (staggered): G_f 8404 -> 6689 J/m^2 (-20%), "
-                   "P_max 56.9 -> 52.2 N from h_ref/2 to h_ref/4 (README, crack band)")
+@pytest.mark.slow  # two reference runs, 4 min
+@pytest.mark.xfail(strict=True, reason="measured (staggered, structured band): G_f 10386 -> "
+                   "8514 J/m^2 (-18%), P_max 69.3 -> 61.1 N from h_ref/2 to h_ref/4 (README, "
+                   "crack band)")
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     """Reference scene: G_f (and P_max) within 5% when the band is refined 2x, h_ref/2 ->
     h_ref/4 (4x, h_ref/8, is in demos/accuracy_cost.py: too long for CI)."""
