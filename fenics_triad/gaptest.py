@@ -404,6 +404,20 @@ def _in_tail(state, sol) -> bool:
             and state["P_prev"] < sol["tail_grip_fraction"] * state["P_max"])
 
 
+def _finish_jump(s, p, target, mode, sol, res, err):
+    """More staggered passes (up to 10 x max_staggers) at a fixed control; if a solve
+    fails on the way, the state it started from is kept. Returns (res, err, passes)."""
+    w, kappa, lam = p.w.x.array.copy(), p.kappa_trial.x.array.copy(), s.lam
+    more, err_more, passes = s.stagger(target, mode, sol["stagger_tolerance"],
+                                       10 * sol["max_staggers"], res, err)
+    if more.converged:
+        return more, err_more, passes
+    p.w.x.array[:], p.kappa_trial.x.array[:], s.lam = w, kappa, lam
+    p.update()
+    res.iterations = more.iterations  # the failed passes were spent all the same
+    return res, err, passes
+
+
 def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
@@ -455,6 +469,12 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
                         ok = within(err_pred)
                         # passes that do not settle: the same rule
                         settled = err <= sol["stagger_tolerance"] or err > 0.75 * stag_cut
+                        if ok and settled and err > sol["stagger_tolerance"]:
+                            # a jump that no smaller step resolves: its passes go on at this
+                            # control to the state it jumps to (fewer, settled steps)
+                            res, err, more = _finish_jump(s, p, tau + dtau, mode, sol, res, err)
+                            passes += more
+                            err_pred = moved()
                         if ok and (settled or last):
                             break
                         if ok:
