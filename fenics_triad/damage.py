@@ -2,15 +2,20 @@
 
 Each law takes its driving strain (a history maximum, so damage never heals) and the
 crack-band ratio r = h / h_ref (1: the law as calibrated). The post-onset branch of the
-stress-strain curve sigma = (1 - omega) E eps is stretched along its strain axis by 1/r,
-so a band of width h dissipates per crack area what one of width h_ref does (design.md
-section 3): with eps~ = eps0 + (eps - eps0) r,
+stress-strain curve sigma = (1 - omega) E eps is stretched along its strain axis by 1/r
+(design.md section 3's first way), so a band of width h dissipates per crack area the
+post-onset energy of one of width h_ref: with eps~ = eps0 + (eps - eps0) r,
 
     1 - omega_band(eps) = (1 - omega(eps~)) eps~ / eps,
 
 so that (1 - omega_band(eps)) E eps = (1 - omega(eps~)) E eps~. Stretching only the
 damage law's axis (omega_band(eps) = omega(eps~)) would keep the larger strain eps in
 the stress and dissipate more the finer the band. r = 1 gives the paper's law exactly.
+
+What this does not keep: the energy E eps0^2 / 2 stored up to the onset is dissipated
+too when damage completes, and it scales with h. For Table I's steep laws it is most of
+the total (matrix 96%, yarn axial 83%, yarn transverse 52%), so the band's dissipation
+per crack area falls as the band is refined (README, crack band).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ __all__ = [
     "band_strain",
     "matrix_damage",
     "max_principal_strain",
+    "onset_energy_fraction",
     "transverse_strain",
     "yarn_axial_damage",
     "yarn_damage",
@@ -84,6 +90,35 @@ def _axial(e, law: YarnAxialDamage):
     return ufl.conditional(
         ufl.le(e, law.eps_N0), 0.0, ufl.conditional(ufl.lt(e, law.eps_N1), stage2, stage3)
     )
+
+
+def _ramp_energy(eps0: float, eps1: float) -> float:
+    # int (1 - omega) eps d eps over the linear ramp of omega from eps0 to eps1
+    d = eps1 - eps0
+    return eps0 * d / 2 + d**2 / 6
+
+
+def onset_energy_fraction(law) -> float:
+    """Share of a law's dissipation (full damage, r = 1, per unit E) that is the energy
+    eps0^2 / 2 stored up to its onset, the share the crack band does not rescale.
+
+    ``law``: Matrix, YarnAxialDamage or YarnTransverseDamage. The post-onset energy is
+    the area under (1 - omega) eps: closed form for the ramps (15), (20); for (19) the
+    drop to eps_N1 plus the stage-3 tail R_1 exp(-R_2 x^q), integrated numerically.
+    """
+    import numpy as np
+
+    if isinstance(law, Matrix):
+        eps0, post = law.eps_mc, _ramp_energy(law.eps_mc, law.eps_mf)
+    elif isinstance(law, YarnTransverseDamage):
+        eps0, post = law.eps_T0, _ramp_energy(law.eps_T0, law.eps_Tc)
+    else:
+        eps0, d1 = law.eps_N0, law.eps_N1 - law.eps_N0
+        x = np.linspace(d1, max(2 * d1, (60 / law.R_2) ** (1 / law.q)), 200001)
+        tail = np.exp(-law.R_2 * x**law.q)
+        post = eps0 * d1 - law.R_drop * d1**2 / 2 + law.R_1 * float(
+            np.sum(0.5 * (tail[1:] + tail[:-1]) * np.diff(x)))
+    return 0.5 * eps0**2 / (0.5 * eps0**2 + post)
 
 
 def transverse_strain(eps_M, eps_L):

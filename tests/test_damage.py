@@ -59,6 +59,22 @@ def test_crack_band_stretches_the_stress_strain_branch(law):
     assert energy[1] == pytest.approx(energy[0] / r, rel=1e-9)
 
 
+@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+def test_onset_energy_fraction_is_the_law_s_pre_onset_share(law):
+    """onset_energy_fraction against the area under the UFL law's (1 - omega) eps."""
+    f, eps0, arg = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),
+                    "axial": (dmg.yarn_axial_damage, P.yarn_axial_damage.eps_N0,
+                              P.yarn_axial_damage),
+                    "transverse": (dmg.yarn_transverse_damage,
+                                   P.yarn_transverse_damage.eps_T0,
+                                   P.yarn_transverse_damage)}[law]
+    e = np.linspace(0.0, eps0 + 0.6, 60001)  # every law is broken by eps0 + 0.6
+    s = (1 - scalar_law(f, e, arg)) * e
+    total = np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e))
+    assert s[-1] < 1e-9 * s.max()
+    assert dmg.onset_energy_fraction(arg) == pytest.approx(0.5 * eps0**2 / total, rel=1e-4)
+
+
 def test_irreversibility_load_unload_reload():
     path = np.concatenate([np.linspace(0, 0.71, 8), np.linspace(0.71, 0.2, 5),
                            np.linspace(0.2, 0.71, 5), [0.72]])
