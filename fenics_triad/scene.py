@@ -158,6 +158,9 @@ def _check(s: dict, source: str) -> None:
         raise InputError("geometry.clip_extent", "must be in (0, 1]", source)
     if not 0 <= g["clip_gap"] < g["clip_extent"] * g["height"]:
         raise InputError("geometry.clip_gap", "must be in [0, clip_extent * height)", source)
+    if not m["band_size"] < m["band_height"]:
+        raise InputError("mesh.band_size", "must be less than mesh.band_height (the crack row "
+                         "lies inside the band)", source)
     if 0 < g["clip_gap"] < m["band_size"]:
         raise InputError("geometry.clip_gap", "must be 0 or at least mesh.band_size (the clips "
                          "end on a row boundary of the band, outside its crack row)", source)

@@ -135,6 +135,7 @@ BAD = [
     ("[geometry]\nnotch_length = 0.05\nwidth = 0.05\n", "geometry.notch_length"),
     ("[solver]\nrtol = 0\n", "solver.rtol"),
     ("[geometry]\nclip_gap = 5.0e-4\n", "geometry.clip_gap"),  # clip end inside the crack row
+    ("[mesh]\nband_size = 4.0e-3\nband_height = 3.0e-3\n", "mesh.band_size"),
 ]
 
 
