@@ -1,7 +1,7 @@
 """gmsh geometry of the centre-notched gap-test specimen (a script, run by fenics_triad).
 
     python meshes/gap_test.py out.msh [width height notch_length notch_width
-                                       far_size band_size band_height clip_extent]
+                                       far_size band_size band_height clip_extent clip_gap]
 
 writes the mesh with physical groups: 1 the specimen surface; facets 1 bottom grip,
 2 top grip, 3 left clip, 4 right clip, 5 notch faces, 6 free side ends.
