@@ -210,7 +210,7 @@ def test_energy_balance_through_fracture(shared_tmp):
 
 @pytest.mark.slow  # two reference runs, 4 min
 @pytest.mark.xfail(strict=True, reason="measured (staggered, structured band): G_f 10386 -> "
-                   "8514 J/m^2 (-18%), P_max 69.3 -> 61.1 N from h_ref/2 to h_ref/4 (README, "
+                   "8573 J/m^2 (-17%), P_max 69.3 -> 61.1 N from h_ref/2 to h_ref/4 (README, "
                    "crack band)")
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     """Reference scene: G_f (and P_max) within 5% when the band is refined 2x, h_ref/2 ->
