@@ -100,10 +100,15 @@ class TriadComposite:
         triads: the knit's triads (None: :func:`plain_jersey`).
         effects: which mechanisms enter the forms.
         plane: 2D plane stress (H block diagonal) or 3D.
+        band_energy: what the crack band keeps per crack area: "total" (each law's whole
+            dissipation, the energy stored to its onset included) or "post_onset".
     """
 
     def __init__(self, params=None, triads: Triads | None = None,
-                 effects: Effects = Effects(), plane: bool = True):
+                 effects: Effects = Effects(), plane: bool = True, band_energy="post_onset"):
+        if band_energy not in ("total", "post_onset"):
+            raise ValueError(f"band_energy: expected 'total' or 'post_onset', got {band_energy!r}")
+        self.band_total = band_energy == "total"
         self.params: Parameters = load_parameters(params)
         self.triads = plain_jersey() if triads is None else triads
         self.effects = effects
@@ -162,16 +167,18 @@ class TriadComposite:
         i = 0
         omega_m = None
         if e.matrix_damage:
-            omega_m = dmg.matrix_damage(kappa[0], p.matrix, r)
+            omega_m = dmg.matrix_damage(kappa[0], p.matrix, r, self.band_total)
             i = 1
         omega_N = [None] * K
         if e.yarn_axial_damage:
-            omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, r)
+            omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, r,
+                                             self.band_total)
                        for k in range(K)]
             i += K
         omega_T = [None] * K
         if e.yarn_transverse_damage:
-            omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage, r)
+            omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage, r,
+                                                  self.band_total)
                        for k in range(K)]
         return omega_m, [dmg.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
 

@@ -26,6 +26,7 @@ from .parameters import Matrix, YarnAxialDamage, YarnTransverseDamage
 
 __all__ = [
     "band_strain",
+    "band_stretch",
     "matrix_damage",
     "max_principal_strain",
     "onset_energy_fraction",
@@ -64,23 +65,38 @@ def _linear_ramp(eps, eps0: float, eps1: float):
     return ufl.conditional(ufl.le(eps, eps0), 0.0, ufl.conditional(ufl.ge(eps, eps1), 1.0, t))
 
 
-def _in_band(law, eps, eps0: float, r):
-    """The law of a band of ratio r: its stress-strain branch stretched by 1/r."""
+def band_stretch(r, beta: float = 0.0):
+    """Ratio rho by which a band of ratio r scales its post-onset strains (eps~ above).
+
+    beta = 0 keeps the post-onset energy per crack area (rho = r). beta = U0 / A, the
+    law's energy stored to its onset over its post-onset energy, keeps the whole
+    dissipation per crack area: h (U0 + A / rho) = h_ref (U0 + A) gives
+    rho = r / (1 + beta (1 - r)).
+    """
+    return r / (1 + beta * (1 - r)) if beta else r
+
+
+def _in_band(law, eps, eps0: float, r, beta: float = 0.0):
+    """The law of a band of ratio r: its stress-strain branch stretched by 1/rho."""
     if isinstance(r, int | float) and r == 1.0:
         return law(eps)
-    e = band_strain(eps, eps0, r)
+    e = band_strain(eps, eps0, band_stretch(r, beta))
     ratio = ufl.conditional(ufl.gt(eps, eps0), e / ufl.max_value(eps, eps0), 1.0)
     return 1 - (1 - law(e)) * ratio
 
 
-def matrix_damage(eps_m, mat: Matrix, r=1.0):
-    """Eq. (15): omega_m linear from eps_mc to eps_mf, driven by eps_m^+ of eq. (13)."""
-    return _in_band(lambda e: _linear_ramp(e, mat.eps_mc, mat.eps_mf), eps_m, mat.eps_mc, r)
+def matrix_damage(eps_m, mat: Matrix, r=1.0, total: bool = False):
+    """Eq. (15): omega_m linear from eps_mc to eps_mf, driven by eps_m^+ of eq. (13).
+
+    ``total``: the band keeps the whole dissipation, not only the post-onset part."""
+    return _in_band(lambda e: _linear_ramp(e, mat.eps_mc, mat.eps_mf), eps_m, mat.eps_mc, r,
+                    _beta(mat) if total else 0.0)
 
 
-def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0):
+def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0, total: bool = False):
     """Eq. (19): two-stage axial damage omega_N of a triad, driven by eps_N (eq. 4)."""
-    return _in_band(lambda e: _axial(e, law), eps_N, law.eps_N0, r)
+    return _in_band(lambda e: _axial(e, law), eps_N, law.eps_N0, r,
+                    _beta(law) if total else 0.0)
 
 
 def _axial(e, law: YarnAxialDamage):
@@ -121,14 +137,20 @@ def onset_energy_fraction(law) -> float:
     return 0.5 * eps0**2 / (0.5 * eps0**2 + post)
 
 
+def _beta(law) -> float:
+    f = onset_energy_fraction(law)
+    return f / (1 - f)
+
+
 def transverse_strain(eps_M, eps_L):
     """Eq. (17): eps_T = sqrt(eps_M^2 + eps_L^2) (shifted by 1e-24 for a finite derivative)."""
     return ufl.sqrt(eps_M**2 + eps_L**2 + 1e-24)
 
 
-def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0):
+def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool = False):
     """Eq. (20): omega_T linear from eps_T0 to eps_Tc."""
-    return _in_band(lambda e: _linear_ramp(e, law.eps_T0, law.eps_Tc), eps_T, law.eps_T0, r)
+    return _in_band(lambda e: _linear_ramp(e, law.eps_T0, law.eps_Tc), eps_T, law.eps_T0, r,
+                    _beta(law) if total else 0.0)
 
 
 def yarn_damage(omega_N, omega_T):

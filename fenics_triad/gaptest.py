@@ -68,7 +68,8 @@ class GapTest:
             triads = plain_jersey(g["stitch_width"], g["stitch_height"])
         if m["triad_count"] < len(triads):  # fewer triads, merged by weight (cheaper forms)
             triads = triads.merged(m["triad_count"])
-        self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True)
+        self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True,
+                                    band_energy=m["band_energy"])
         ratio = None
         if m["crack_band"] and self.model.effects.any_damage:
             band = _band_cells(msh, scene["mesh"]["band_height"])
@@ -406,10 +407,27 @@ def _in_tail(state, sol) -> bool:
 
 def _finish_jump(s, p, target, mode, sol, res, err):
     """More staggered passes (up to 10 x max_staggers) at a fixed control; if a solve
-    fails on the way, the state it started from is kept. Returns (res, err, passes)."""
+    fails on the way, the state it started from is kept. Returns (res, err, passes).
+
+    Plain passes first. Where they stop shrinking the change (over 20 passes), two
+    points are taking turns to load, a two-cycle (measured with band_energy "total": the
+    same change for 300 passes); the rest of the passes are then relaxed by half."""
     w, kappa, lam = p.w.x.array.copy(), p.kappa_trial.x.array.copy(), s.lam
-    more, err_more, passes = s.stagger(target, mode, sol["stagger_tolerance"],
-                                       10 * sol["max_staggers"], res, err)
+    tol, cap = sol["stagger_tolerance"], 10 * sol["max_staggers"]
+    changes = []
+
+    def stalled():
+        changes.append(p.implex_error())
+        return len(changes) > 20 and changes[-1] > 0.98 * changes[-21]
+
+    def relaxed():
+        p.kappa_trial.x.array[:] = 0.5 * (p.kappa_trial.x.array + p.kappa_new)
+
+    more, err_more, passes = s.stagger(target, mode, tol, cap, res, err, stop=stalled)
+    if more.converged and err_more > tol and passes < cap:
+        more, err_more, extra = s.stagger(target, mode, tol, cap - passes, more, err_more,
+                                          correct=relaxed)
+        passes += extra
     if more.converged:
         return more, err_more, passes
     p.w.x.array[:], p.kappa_trial.x.array[:], s.lam = w, kappa, lam

@@ -53,6 +53,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "triad_count": 16,  # 16 (the paper), or 8, 4, 2, 1: neighbours merged by weight
         "crack_band": True,  # scale the softening branches by h / h_ref
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
+        "band_energy": "post_onset",  # the band keeps per crack area: post_onset | total energy
     },
     "solver": {
         "scheme": "staggered",  # staggered | implex | implicit
@@ -88,6 +89,7 @@ ASSUMED = {
 _CHOICES = {
     "loading.grip_x": ("clamped", "sliding"),
     "model.strain": ("small", "green", "hencky"),
+    "model.band_energy": ("total", "post_onset"),
     "solver.scheme": ("implex", "staggered", "implicit"),
     "solver.control": ("crack_opening", "grip"),
 }

@@ -60,6 +60,32 @@ def test_crack_band_stretches_the_stress_strain_branch(law):
 
 
 @pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+def test_total_band_energy_keeps_the_whole_dissipation_per_crack_area(law):
+    """band_energy "total", r = 1/4: h x (area under the band's whole (1 - omega) eps,
+    onset energy included) = h_ref x the calibrated law's."""
+    r = 0.25
+    f, eps0, arg = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),
+                    "axial": (dmg.yarn_axial_damage, P.yarn_axial_damage.eps_N0,
+                              P.yarn_axial_damage),
+                    "transverse": (dmg.yarn_transverse_damage,
+                                   P.yarn_transverse_damage.eps_T0,
+                                   P.yarn_transverse_damage)}[law]
+
+    def area(w, e):
+        s = (1 - w) * e
+        assert s[-1] < 1e-9 * s.max()  # broken by the end of the grid
+        return np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e))
+
+    rho = dmg.band_stretch(r, dmg.onset_energy_fraction(arg) / (1 - dmg.onset_energy_fraction(arg)))
+    assert rho < r  # more stretched than the post-onset rule
+    e_cal = np.linspace(0.0, eps0 + 0.6, 60001)
+    e_band = np.linspace(0.0, eps0 + 0.6 / rho, 600001)
+    cal = area(scalar_law(f, e_cal, arg), e_cal)
+    band = area(scalar_law(lambda e, a: f(e, a, r, total=True), e_band, arg), e_band)
+    assert r * band == pytest.approx(cal, rel=2e-4)
+
+
+@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
 def test_onset_energy_fraction_is_the_law_s_pre_onset_share(law):
     """onset_energy_fraction against the area under the UFL law's (1 - omega) eps."""
     f, eps0, arg = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),
