@@ -224,6 +224,17 @@ def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     assert s[1]["P_max_N"] == pytest.approx(s[0]["P_max_N"], rel=0.05)
 
 
+@pytest.mark.slow  # two reference runs, about 15 min
+def test_total_band_energy_makes_G_f_objective_from_h_ref4_to_h_ref8(tmp_path):
+    """model.band_energy = "total": G_f within 5% when the reference band (h_ref/4) is
+    refined 2x (measured: +0.01%, README, crack band)."""
+    ref = ROOT / "demos" / "gap_test.toml"
+    s = [run_scene(load_scene(ref, [f"mesh.band_size={b}", 'model.band_energy="total"']),
+                   tmp_path / f"b{b}", MPI.COMM_SELF) for b in (1e-3, 5e-4)]
+    assert all(x["completed"] for x in s)
+    assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.05)
+
+
 @pytest.mark.serial
 def test_unwritable_output_directory_exits_2(tmp_path):
     blocker = tmp_path / "file"
