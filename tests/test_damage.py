@@ -7,6 +7,10 @@ from fenics_triad import material_point as mp
 from fenics_triad.parameters import Parameters
 
 P = Parameters()
+LAWS = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),  # law, onset, parameters
+        "axial": (dmg.yarn_axial_damage, P.yarn_axial_damage.eps_N0, P.yarn_axial_damage),
+        "transverse": (dmg.yarn_transverse_damage, P.yarn_transverse_damage.eps_T0,
+                       P.yarn_transverse_damage)}
 
 
 def test_matrix_damage_breakpoints():
@@ -41,12 +45,8 @@ def test_crack_band_stretches_the_stress_strain_branch(law):
     """r = 1/4: the band's sigma(eps) is the law's with the post-onset strain axis x 4, so
     the post-onset energy density is 4 x the calibrated one (h g_f = h_ref g_f,ref)."""
     r = 0.25
-    f, eps0, args = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, (P.matrix,)),
-                     "axial": (dmg.yarn_axial_damage, P.yarn_axial_damage.eps_N0,
-                               (P.yarn_axial_damage,)),
-                     "transverse": (dmg.yarn_transverse_damage,
-                                    P.yarn_transverse_damage.eps_T0,
-                                    (P.yarn_transverse_damage,))}[law]
+    f, eps0, arg = LAWS[law]
+    args = (arg,)
     e_cal = np.linspace(eps0, eps0 + 0.6, 4001)
     e_band = eps0 + (e_cal - eps0) / r
     w_cal = scalar_law(f, e_cal, *args)
@@ -64,12 +64,7 @@ def test_total_band_energy_keeps_the_whole_dissipation_per_crack_area(law):
     """band_energy "total", r = 1/4: h x (area under the band's whole (1 - omega) eps,
     onset energy included) = h_ref x the calibrated law's."""
     r = 0.25
-    f, eps0, arg = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),
-                    "axial": (dmg.yarn_axial_damage, P.yarn_axial_damage.eps_N0,
-                              P.yarn_axial_damage),
-                    "transverse": (dmg.yarn_transverse_damage,
-                                   P.yarn_transverse_damage.eps_T0,
-                                   P.yarn_transverse_damage)}[law]
+    f, eps0, arg = LAWS[law]
 
     def area(w, e):
         s = (1 - w) * e
@@ -88,12 +83,7 @@ def test_total_band_energy_keeps_the_whole_dissipation_per_crack_area(law):
 @pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
 def test_onset_energy_fraction_is_the_law_s_pre_onset_share(law):
     """onset_energy_fraction against the area under the UFL law's (1 - omega) eps."""
-    f, eps0, arg = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),
-                    "axial": (dmg.yarn_axial_damage, P.yarn_axial_damage.eps_N0,
-                              P.yarn_axial_damage),
-                    "transverse": (dmg.yarn_transverse_damage,
-                                   P.yarn_transverse_damage.eps_T0,
-                                   P.yarn_transverse_damage)}[law]
+    f, eps0, arg = LAWS[law]
     e = np.linspace(0.0, eps0 + 0.6, 60001)  # every law is broken by eps0 + 0.6
     s = (1 - scalar_law(f, e, arg)) * e
     total = np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e))
