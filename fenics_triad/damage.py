@@ -15,11 +15,16 @@ the stress and dissipate more the finer the band. r = 1 gives the paper's law ex
 What this does not keep: the energy E eps0^2 / 2 stored up to the onset is dissipated
 too when damage completes, and it scales with h. For Table I's steep laws it is most of
 the total (matrix 96%, yarn axial 83%, yarn transverse 52%), so the band's dissipation
-per crack area falls as the band is refined (README, crack band).
+per crack area falls as the band is refined (README, crack band). With ``total`` (scene
+key model.band_energy = "total", design.md's second way) the branch is stretched by
+1/rho instead (:func:`band_stretch`), which keeps the whole dissipation.
 """
 
 from __future__ import annotations
 
+import functools
+
+import numpy as np
 import ufl
 
 from .parameters import Matrix, YarnAxialDamage, YarnTransverseDamage
@@ -114,6 +119,7 @@ def _ramp_energy(eps0: float, eps1: float) -> float:
     return eps0 * d / 2 + d**2 / 6
 
 
+@functools.cache  # the laws are frozen dataclasses; the axial tail is integrated once
 def onset_energy_fraction(law) -> float:
     """Share of a law's dissipation (full damage, r = 1, per unit E) that is the energy
     eps0^2 / 2 stored up to its onset, the share the crack band does not rescale.
@@ -122,8 +128,6 @@ def onset_energy_fraction(law) -> float:
     the area under (1 - omega) eps: closed form for the ramps (15), (20); for (19) the
     drop to eps_N1 plus the stage-3 tail R_1 exp(-R_2 x^q), integrated numerically.
     """
-    import numpy as np
-
     if isinstance(law, Matrix):
         eps0, post = law.eps_mc, _ramp_energy(law.eps_mc, law.eps_mf)
     elif isinstance(law, YarnTransverseDamage):

@@ -416,8 +416,8 @@ def _finish_jump(s, p, target, mode, sol, res, err):
     tol, cap = sol["stagger_tolerance"], 10 * sol["max_staggers"]
     changes = []
 
-    def stalled():
-        changes.append(p.implex_error())
+    def stalled(change):
+        changes.append(change)
         return len(changes) > 20 and changes[-1] > 0.98 * changes[-21]
 
     def relaxed():
@@ -480,7 +480,7 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
                     # a step that the passes carry beyond the tolerance is cut at once
                     res, err, passes = s.stagger(tau + dtau, mode, sol["stagger_tolerance"],
                                                  sol["max_staggers"], res, err,
-                                                 stop=lambda: not within(moved()))
+                                                 stop=lambda _: not within(moved()))
                     if res.converged:
                         # the predictor's error against the converged (implicit) state
                         err_pred = moved()

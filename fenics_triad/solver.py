@@ -156,14 +156,14 @@ class BorderedNewton:
         """Staggered passes after a converged solve at fixed history (``res``, ``err`` its
         damage change): ``correct()`` (default: the problem's) moves the history to the
         implicit one, then a modified-Newton solve, until a pass changes damage by at
-        most ``tolerance``, ``max_passes`` are spent, a solve fails or ``stop()`` says so.
+        most ``tolerance``, ``max_passes`` are spent, a solve fails or ``stop(err)`` says so.
 
         Returns (result with the iterations of all passes, last change, passes).
         """
         p = self.p
         correct = correct or p.correct
         iterations, passes = res.iterations, 0
-        while err > tolerance and passes < max_passes and not (stop and stop()):
+        while err > tolerance and passes < max_passes and not (stop and stop(err)):
             correct()
             res = self.solve(target, mode, reuse=True)
             passes += 1
