@@ -12,7 +12,7 @@
 # - read P_d, P_max and G_f = W / (C0 H0) (eq. 1) from the summaries.
 #
 # Run with `python demos/gap_test.py [SCENE] [OUT]` or under `mpirun -n 2`; the curves
-# are the same on any number of ranks. The default is the quick scene (about 4 s per
+# are the same on any number of ranks. The default is the quick scene (about 5 s per
 # case); pass `demos/gap_test.toml` for the reference mesh.
 
 import sys

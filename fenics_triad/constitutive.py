@@ -101,11 +101,12 @@ class TriadComposite:
         effects: which mechanisms enter the forms.
         plane: 2D plane stress (H block diagonal) or 3D.
         band_energy: what the crack band keeps per crack area: "total" (each law's whole
-            dissipation, the energy stored to its onset included) or "post_onset".
+            dissipation, the energy stored to its onset included: design.md's "h g_f constant")
+            or "post_onset" (only the part after the onset; not mesh-objective, README).
     """
 
     def __init__(self, params=None, triads: Triads | None = None,
-                 effects: Effects = Effects(), plane: bool = True, band_energy="post_onset"):
+                 effects: Effects = Effects(), plane: bool = True, band_energy="total"):
         if band_energy not in ("total", "post_onset"):
             raise ValueError(f"band_energy: expected 'total' or 'post_onset', got {band_energy!r}")
         self.band_total = band_energy == "total"

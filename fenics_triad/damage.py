@@ -15,9 +15,10 @@ the stress and dissipate more the finer the band. r = 1 gives the paper's law ex
 What this does not keep: the energy E eps0^2 / 2 stored up to the onset is dissipated
 too when damage completes, and it scales with h. For Table I's steep laws it is most of
 the total (matrix 96%, yarn axial 83%, yarn transverse 52%), so the band's dissipation
-per crack area falls as the band is refined (README, crack band). With ``total`` (scene
-key model.band_energy = "total", design.md's second way) the branch is stretched by
-1/rho instead (:func:`band_stretch`), which keeps the whole dissipation.
+per crack area falls as the band is refined (README, crack band). With ``total``
+(design.md's second way; the default of TriadComposite and of the scene key
+model.band_energy) the branch is stretched by 1/rho instead (:func:`band_stretch`),
+which keeps the whole dissipation.
 """
 
 from __future__ import annotations

@@ -53,7 +53,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "triad_count": 16,  # 16 (the paper), or 8, 4, 2, 1: neighbours merged by weight
         "crack_band": True,  # scale the softening branches by h / h_ref
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
-        "band_energy": "post_onset",  # the band keeps per crack area: post_onset | total energy
+        "band_energy": "total",  # the band keeps per crack area: each law's total | post_onset
     },
     "solver": {
         "scheme": "staggered",  # staggered | implex | implicit
@@ -61,7 +61,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "initial_step": 2.0e-5,  # m of the control variable
         "min_step": 1.0e-9,  # m; a step cut below it stops the run (exit 3)
         "max_step": 2.0e-4,  # m
-        "damage_tolerance": 0.2,  # step control: max |omega_step - omega_predicted| target
+        "damage_tolerance": 0.1,  # step control: max |omega_step - omega_predicted| target
         "stagger_tolerance": 1.0e-3,  # staggered: passes until max |delta omega| below this
         "max_staggers": 30,  # staggered: fixed-point passes per step before a cut
         "rtol": 1.0e-6,  # Newton: residual norm relative to the unconstrained one

@@ -178,10 +178,11 @@ def test_energy_balance_before_damage(shared_tmp):
 @pytest.mark.serial
 @pytest.mark.serial
 def test_halving_the_step_tolerance_moves_P_max_and_G_f_below_2_percent(tmp_path):
-    """The method's own error (issue: < 2% when its step is halved), quick scene."""
+    """The method's own error (issue: < 2% when its step is halved), quick scene, from the
+    default tolerance 0.1 (measured: P_max -0.02%, G_f +0.08%)."""
     s = [run_scene(load_scene(QUICK, ['solver.scheme="staggered"', "solver.stagger_tolerance=3e-3",
                                       f"solver.damage_tolerance={t}"]), tmp_path / str(t))
-         for t in (0.2, 0.1)]
+         for t in (0.1, 0.05)]
     assert all(x["completed"] for x in s)
     assert s[1]["n_steps"] > s[0]["n_steps"]  # the tolerance did shorten the steps
     assert s[1]["P_max_N"] == pytest.approx(s[0]["P_max_N"], rel=0.02)
@@ -193,9 +194,10 @@ def test_energy_balance_through_fracture(shared_tmp):
     int Y d(omega) by the trapezoid rule along the path; the unstable jumps (steps no
     smaller step resolves) release a non-negative energy, which they dissipate."""
     out = shared_tmp("energy_fracture")
-    # max_step halved: the step control bounds the predictor's error, not the damage
-    # increment whose Y d(omega) the trapezoid rule integrates (measured with the structured
-    # band: 0.50% at 5e-4, 0.35% at 2.5e-4)
+    # The default damage tolerance 0.1 and max_step halved:
+    # the step control bounds the predictor's error, not the damage increment whose
+    # Y d(omega) the trapezoid rule integrates (measured: 0.88 / 0.37 / 0.14% at damage
+    # tolerance 0.2 / 0.1 / 0.05)
     s = run_scene(load_scene(QUICK, ["model.geometric_stage=false", 'solver.scheme="staggered"',
                                      "solver.stagger_tolerance=3e-3", "solver.max_step=2.5e-4"]),
                   out)
@@ -208,29 +210,28 @@ def test_energy_balance_through_fracture(shared_tmp):
     assert s["dissipated_J"] - s["energy_released_in_jumps_J"] > 0.1 * s["dissipated_J"]
 
 
-@pytest.mark.slow  # two reference runs, 4 min
-@pytest.mark.xfail(strict=True, reason="measured (staggered, structured band): G_f 10386 -> "
-                   "8573 J/m^2 (-17%), P_max 69.3 -> 61.1 N from h_ref/2 to h_ref/4 (README, "
-                   "crack band)")
+@pytest.mark.slow  # two reference runs, about 20 min
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
-    """Reference scene: G_f (and P_max) within 5% when the band is refined 2x, h_ref/2 ->
-    h_ref/4 (4x, h_ref/8, is in demos/accuracy_cost.py: too long for CI)."""
+    """Reference scene (band_energy "total"): G_f within 5% when its band, h_ref/4, is
+    refined 2x (measured: README, crack band; 4x, h_ref/16, takes over an hour)."""
     ref = ROOT / "demos" / "gap_test.toml"
     s = [run_scene(load_scene(ref, [f"mesh.band_size={b}"]), tmp_path / f"b{b}", MPI.COMM_SELF)
-         for b in (2e-3, 1e-3)]
+         for b in (1e-3, 5e-4)]
     assert all(x["completed"] for x in s)
     assert s[1]["n_dofs"] > 2 * s[0]["n_dofs"]
     assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.05)
-    assert s[1]["P_max_N"] == pytest.approx(s[0]["P_max_N"], rel=0.05)
 
 
-@pytest.mark.slow  # two reference runs, about 15 min
-def test_total_band_energy_makes_G_f_objective_from_h_ref4_to_h_ref8(tmp_path):
-    """model.band_energy = "total": G_f within 5% when the reference band (h_ref/4) is
-    refined 2x (measured: +0.01%, README, crack band)."""
+@pytest.mark.slow  # two reference runs, 4 min
+@pytest.mark.xfail(strict=True, reason="measured (staggered, structured band): G_f 10386 -> "
+                   "8573 J/m^2 (-17%) from h_ref/2 to h_ref/4 (README, crack band)")
+def test_post_onset_band_energy_makes_G_f_mesh_objective(tmp_path):
+    """band_energy "post_onset" keeps only the energy after each law's onset: G_f within 5%
+    when the band is refined 2x, h_ref/2 -> h_ref/4, is expected to fail."""
     ref = ROOT / "demos" / "gap_test.toml"
-    s = [run_scene(load_scene(ref, [f"mesh.band_size={b}", 'model.band_energy="total"']),
-                   tmp_path / f"b{b}", MPI.COMM_SELF) for b in (1e-3, 5e-4)]
+    s = [run_scene(load_scene(ref, [f"mesh.band_size={b}", 'model.band_energy="post_onset"',
+                                    "solver.damage_tolerance=0.2"]),
+                   tmp_path / f"b{b}", MPI.COMM_SELF) for b in (2e-3, 1e-3)]
     assert all(x["completed"] for x in s)
     assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.05)
 
