@@ -71,6 +71,7 @@ class GapTest:
         self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True,
                                     band_energy=m["band_energy"])
         ratio = None
+        self.coarse = None  # local cells wider than h_ref: their softening is not regularised
         if m["crack_band"] and self.model.effects.any_damage:
             band = _band_cells(msh, scene["mesh"]["band_height"])
             # the crack runs along the ligament (x): its band is as wide as a cell is in y
@@ -80,6 +81,8 @@ class GapTest:
                                  f"cells in the crack band reach h = {h_band:.3g} m > "
                                  f"h_ref = {self.h_ref:.3g} m (snap-back inside an element); "
                                  "refine the band", scene.get("source"))
+            y = compat.cell_nodes(msh)[:compat.num_local_cells(msh), :, 1]
+            self.coarse = (y.max(axis=1) - y.min(axis=1)) > self.h_ref * (1 + 1e-9)
         self.sigma_scale = fem.Constant(msh, compat.ScalarType(0.0))
         sxx = scene["loading"]["sigma_xx"]
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
@@ -210,7 +213,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                  lam_prev=0.0, n_newton=0, cuts=0,
                  P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None,
                  ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0,
-                 mode=None, grip_tail_step=None)
+                 mode=None, grip_tail_step=None, coarse_omega=[0.0, 0.0])
     saved = {}  # the previous step's state, to write the fields at P_max
     # energy on the converged path (see commit): external work of grip and clips, stored
     # energy, dissipation
@@ -290,6 +293,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             dmg = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gt.model.triads))
             om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
             oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
+            if gt.coarse is not None:
+                _watch_coarse_cells(gt, dmg, state)
         row = dict(step=state["step"], phase=phase, displacement_m=s.lam, force_N=P,
                    crack_opening_m=gt.notch_opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
                    * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
@@ -351,7 +356,9 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                     least_jump_release_J=(energy["least_jump_release"] if energy["jumps"]
                                           else None),
                     n_unstable_jumps=energy["jumps"],
-                    tail_under_grip_control_from_step=state["grip_tail_step"])
+                    tail_under_grip_control_from_step=state["grip_tail_step"],
+                    max_omega_matrix_unregularised=state["coarse_omega"][0],
+                    max_omega_yarn_unregularised=state["coarse_omega"][1])
 
     completed, reason = False, ""
     try:
@@ -374,6 +381,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
+        if max(state["coarse_omega"]) >= sol["damage_cap"]:
+            reason += "; cells wider than h_ref had ruptured (unregularised)"
     except KeyboardInterrupt:
         reason = "interrupted"
     finally:
@@ -384,6 +393,24 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         writer.close()
         s.destroy()
     return result
+
+
+def _watch_coarse_cells(gt: GapTest, dmg, state) -> None:
+    """Largest matrix and yarn damage in cells wider than h_ref (state["coarse_omega"]);
+    warn once when one ruptures there: the band cannot regularise it (r would exceed 1),
+    so that crack dissipates what its cell size makes it, and its snap-back may stop the
+    solve. ``dmg``: damage per local quadrature point, cell by cell."""
+    comm = gt.comm
+    local = dmg.reshape(gt.coarse.size, -1, dmg.shape[1])[gt.coarse]
+    worst = [comm.allreduce(float(v.max()) if v.size else 0.0, op=MPI.MAX)
+             for v in (local[..., 0], local[..., 1:])]
+    before = state["coarse_omega"]
+    state["coarse_omega"] = [max(a, b) for a, b in zip(before, worst, strict=True)]
+    cap = gt.scene["solver"]["damage_cap"]
+    if max(before) < cap <= max(worst):
+        log.warning("damage reached the cap at step %d in cells wider than h_ref = %.3g m "
+                    "(outside the crack band): not regularised; refine mesh.far_size or "
+                    "widen mesh.band_height", state["step"], gt.h_ref)
 
 
 def _balance(energy) -> float:

@@ -122,6 +122,20 @@ def test_crack_parallel_compression_runs_to_separation(shared_tmp):
     assert s["P_max_N"] > 10
 
 
+def test_rupture_in_cells_wider_than_h_ref_is_measured_and_named(shared_tmp):
+    """Quick scene, 872 kPa: IMPL-EX at damage tolerance 0.2 overshoots, and side cells
+    wider than h_ref (8 mm > 4 mm, no band to regularise them) rupture; their snap-back
+    stops the solve, and the stop says so. At the default 0.1 none ruptures there."""
+    bad = run_scene(load_scene(QUICK, ["loading.sigma_xx=872e3", "solver.damage_tolerance=0.2"]),
+                    shared_tmp("coarse_t02"))
+    assert not bad["completed"] and bad["max_omega_matrix_unregularised"] >= 0.999999
+    assert "wider than h_ref" in bad["stop_reason"]
+    good = run_scene(load_scene(QUICK, ["loading.sigma_xx=872e3"]), shared_tmp("coarse_t01"))
+    assert good["completed"], good["stop_reason"]
+    assert good["max_omega_matrix_unregularised"] < 0.5
+    assert 0 < good["max_omega_yarn_unregularised"] < 0.999999
+
+
 @pytest.mark.serial
 def test_side_load_too_large_exits_3_with_the_reason(tmp_path):
     """sigma_xx = 100 MPa breaks the specimen during the ramp: exit 3, reason, curve kept."""
