@@ -94,7 +94,8 @@ def _check_fields(out, s, curve):
         # nothing else (a crack wandering off the row fails this)
         t = np.asarray(h5["/Mesh/mesh/topology"])
         centre, p = x[t].mean(axis=1), x[t][:, :, :2]
-        area = 0.5 * np.abs(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+        a, b = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+        area = 0.5 * np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
         band, x0 = 2e-3, 0.008 + 2e-3  # the quick scene's band_size; notch tip + one cell
         broken = (data("omega_matrix", -1)[:, 0] > 0.99) & (np.abs(centre[:, 0]) > x0)
         assert np.abs(centre[broken, 1]).max() < band / 2
