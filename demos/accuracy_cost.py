@@ -37,7 +37,7 @@ if quick:
 else:
     scene_file = here / "gap_test.toml"
     groups = [("band size [m]", "mesh.band_size", [2e-3, 1e-3, 5e-4], 5e-4),
-              ("damage tolerance", "solver.damage_tolerance", [0.4, 0.2, 0.1], 0.1),
+              ("damage tolerance", "solver.damage_tolerance", [0.2, 0.1, 0.05], 0.05),
               ("scheme", "solver.scheme", ["implex", "staggered"], "staggered"),
               ("quadrature degree", "model.quadrature_degree", [1, 2], 2),
               ("Lagrange degree (quadrature 2)", "model.degree", [1, 2], 2),
