@@ -28,7 +28,7 @@ from .knit import plain_jersey
 from .mesh import BOTTOM, LEFT, RIGHT, TOP, gap_test_mesh
 from .output import ResultWriter, prepare_directory
 from .parameters import load_parameters
-from .problem import TriadProblem, crack_band_ratio
+from .problem import TriadProblem, cell_widths, crack_band_ratio
 from .solver import BorderedNewton
 
 __all__ = ["GapTest", "run_scene"]
@@ -81,8 +81,7 @@ class GapTest:
                                  f"cells in the crack band reach h = {h_band:.3g} m > "
                                  f"h_ref = {self.h_ref:.3g} m (snap-back inside an element); "
                                  "refine the band", scene.get("source"))
-            y = compat.cell_nodes(msh)[:compat.num_local_cells(msh), :, 1]
-            self.coarse = (y.max(axis=1) - y.min(axis=1)) > self.h_ref * (1 + 1e-9)
+            self.coarse = cell_widths(msh, normal_axis=1) > self.h_ref * (1 + 1e-9)
         self.sigma_scale = fem.Constant(msh, compat.ScalarType(0.0))
         sxx = scene["loading"]["sigma_xx"]
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)

@@ -29,9 +29,19 @@ from .constitutive import TriadComposite
 from .elasticity import isotropic_stress
 from .kinematics import deformation_gradient, strain
 
-__all__ = ["SCHEMES", "TriadProblem", "crack_band_ratio"]
+__all__ = ["SCHEMES", "TriadProblem", "cell_widths", "crack_band_ratio"]
 
 SCHEMES = ("implex", "staggered", "implicit")
+
+
+def cell_widths(msh, normal_axis=None) -> np.ndarray:
+    """Width h of each local cell: its extent along coordinate ``normal_axis``, or its
+    longest edge (``None``)."""
+    n = compat.num_local_cells(msh)
+    if normal_axis is None:
+        return compat.cell_size(msh, np.arange(n, dtype=np.int32))
+    x = compat.cell_nodes(msh)[:n, :, normal_axis]
+    return x.max(axis=1) - x.min(axis=1)
 
 
 def crack_band_ratio(msh, h_ref: float, band_cells=None, normal_axis=None):
@@ -44,12 +54,7 @@ def crack_band_ratio(msh, h_ref: float, band_cells=None, normal_axis=None):
     """
     V0 = compat.scalar_space(msh, "DG", 0)
     r = fem.Function(V0, name="crack_band_ratio")
-    n = compat.num_local_cells(msh)
-    if normal_axis is None:
-        h = compat.cell_size(msh, np.arange(n, dtype=np.int32))
-    else:
-        x = compat.cell_nodes(msh)[:n, :, normal_axis]
-        h = x.max(axis=1) - x.min(axis=1)
+    h = cell_widths(msh, normal_axis)
     r.x.array[compat.cell_dofs(V0)[:, 0]] = np.minimum(h / h_ref, 1.0)
     hb = h[band_cells] if band_cells is not None else h
     h_band = msh.comm.allreduce(float(hb.max()) if hb.size else 0.0, op=MPI.MAX)
