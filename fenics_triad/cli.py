@@ -176,7 +176,12 @@ def _parser():
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    # the handler filters, not the root level: FFCx's JIT (setuptools' distutils) lowers
+    # the root logger to INFO and would print every compiler call
+    handler = logging.StreamHandler()
+    handler.setLevel(logging.WARNING)
+    logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s",
+                        handlers=[handler])
     # SIGTERM like Ctrl-C: the run closes its files with every converged step in them
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     try:

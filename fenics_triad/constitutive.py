@@ -103,13 +103,22 @@ class TriadComposite:
         band_energy: what the crack band keeps per crack area: "total" (each law's whole
             dissipation, the energy stored to its onset included: design.md's "h g_f constant")
             or "post_onset" (only the part after the onset; not mesh-objective, README).
+        band_axis: the axis along which the band stretches each law's branch: "strain"
+            (the law's own; in Hencky strain a fine band must open by h (e^(eps/rho) - 1)
+            before its laws end) or "opening" (the nominal stress against the opening
+            h (lambda - 1), so a fine band opens as far as the calibrated one). The same in
+            small strain; neither is objective to 4x at finite strain (README, crack band).
     """
 
     def __init__(self, params=None, triads: Triads | None = None,
-                 effects: Effects = Effects(), plane: bool = True, band_energy="total"):
+                 effects: Effects = Effects(), plane: bool = True, band_energy="total",
+                 band_axis="strain"):
         if band_energy not in ("total", "post_onset"):
             raise ValueError(f"band_energy: expected 'total' or 'post_onset', got {band_energy!r}")
+        if band_axis not in ("opening", "strain"):
+            raise ValueError(f"band_axis: expected 'opening' or 'strain', got {band_axis!r}")
         self.band_total = band_energy == "total"
+        self.band_axis = band_axis
         self.params: Parameters = load_parameters(params)
         self.triads = plain_jersey() if triads is None else triads
         self.effects = effects
@@ -159,27 +168,28 @@ class TriadComposite:
         return ufl.as_vector([ufl.max_value(kappa_old[i], d) for i, d in enumerate(drive)])
 
     # -- damage ----------------------------------------------------------------------
-    def damage(self, kappa, r=1.0):
+    def damage(self, kappa, r=1.0, measure="small"):
         """Damage from the history vector kappa: (omega_m, [omega_mu]) by (15), (16)-(20).
 
-        Mechanisms switched off give None. ``r`` is the crack-band ratio h / h_ref.
+        Mechanisms switched off give None. ``r`` is the crack-band ratio h / h_ref;
+        ``measure`` the strain measure of kappa, which a band posed on the opening needs.
         """
         p, e, K = self.params, self.effects, len(self.triads)
+        band = (r, self.band_total, measure if self.band_axis == "opening" else "small")
         i = 0
         omega_m = None
         if e.matrix_damage:
-            omega_m = dmg.matrix_damage(kappa[0], p.matrix, r, self.band_total)
+            omega_m = dmg.matrix_damage(kappa[0], p.matrix, *band)
             i = 1
         omega_N = [None] * K
         if e.yarn_axial_damage:
-            omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, r,
-                                             self.band_total)
+            omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, *band)
                        for k in range(K)]
             i += K
         omega_T = [None] * K
         if e.yarn_transverse_damage:
-            omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage, r,
-                                                  self.band_total)
+            omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage,
+                                                  *band)
                        for k in range(K)]
         return omega_m, [dmg.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
 

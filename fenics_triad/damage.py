@@ -19,11 +19,17 @@ per crack area falls as the band is refined (README, crack band). With ``total``
 (design.md's second way; the default of TriadComposite and of the scene key
 model.band_energy) the branch is stretched by 1/rho instead (:func:`band_stretch`),
 which keeps the whole dissipation.
+
+At finite strain a law can be stretched along the opening instead, h (lambda - 1) across
+a band of height h (``measure`` names the strain measure; :func:`band_strain`): along
+its own Hencky strain, a band of h_ref/16 opens by metres before its laws end, where the
+calibrated band opens by millimetres (README, crack band).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 import ufl
@@ -41,13 +47,6 @@ __all__ = [
     "yarn_damage",
     "yarn_transverse_damage",
 ]
-
-
-def band_strain(eps, eps0: float, r=1.0):
-    """Crack-band strain eps~ = eps0 + (eps - eps0) r above the onset eps0."""
-    if isinstance(r, int | float) and r == 1.0:
-        return eps
-    return ufl.conditional(ufl.gt(eps, eps0), eps0 + (eps - eps0) * r, eps)
 
 
 def _principal_2x2_max(a, b, d):
@@ -82,27 +81,86 @@ def band_stretch(r, beta: float = 0.0):
     return r / (1 + beta * (1 - r)) if beta else r
 
 
-def _in_band(law, eps, eps0: float, r, beta: float = 0.0):
-    """The law of a band of ratio r: its stress-strain branch stretched by 1/rho."""
+_MEASURES = ("small", "green", "hencky")
+
+
+def _stretch(eps, measure: str):
+    # the stretch lambda whose strain along the opening is eps (uniaxial)
+    if measure == "hencky":
+        return math.exp(eps) if isinstance(eps, float) else ufl.exp(eps)
+    if measure == "green":
+        return math.sqrt(1 + 2 * eps) if isinstance(eps, float) else ufl.sqrt(1 + 2 * eps)
+    return 1 + eps
+
+
+def _strain_of_stretch(lam, measure: str):
+    if measure == "hencky":
+        return ufl.ln(lam)
+    if measure == "green":
+        return (lam**2 - 1) / 2
+    return lam - 1
+
+
+def _nominal_factor(eps, measure: str):
+    # d eps / d lambda: the nominal (first Piola) stress is the conjugate stress times it
+    if measure == "hencky":
+        return ufl.exp(-eps)
+    if measure == "green":
+        return ufl.sqrt(1 + 2 * eps)
+    return 1.0
+
+
+def band_strain(eps, eps0: float, rho=1.0, measure: str = "small"):
+    """Crack-band strain eps~ of a band whose post-onset branch is stretched by 1/rho.
+
+    The branch is stretched along the opening, which across a band of height h is
+    h (lambda - 1): lambda~ = lambda0 + (lambda - lambda0) rho, eps~ its strain in
+    ``measure``. With "small" that is eps~ = eps0 + (eps - eps0) rho; with "hencky" it
+    is ln(e^eps0 + (e^eps - e^eps0) rho), so a fine band opens as far as the calibrated
+    one, where stretching ln(lambda) would open it by h (e^(eps/rho) - 1).
+    """
+    if measure not in _MEASURES:
+        raise ValueError(f"measure: expected one of {_MEASURES}, got {measure!r}")
+    if isinstance(rho, int | float) and rho == 1.0:
+        return eps
+    lam0 = _stretch(float(eps0), measure)
+    lam = _stretch(ufl.max_value(eps, eps0), measure)
+    e = _strain_of_stretch(lam0 + (lam - lam0) * rho, measure)
+    return ufl.conditional(ufl.gt(eps, eps0), e, eps)
+
+
+def _in_band(law, eps, eps0: float, r, beta: float = 0.0, measure: str = "small"):
+    """The law of a band of ratio r: its branch of nominal stress against the opening
+    stretched by 1/rho, so that P_band(lambda) = P(lambda~) (eps~ of :func:`band_strain`).
+
+    With P = (1 - omega) E eps d eps / d lambda that is
+    1 - omega_band(eps) = (1 - omega(eps~)) eps~ g(eps~) / (eps g(eps)), g = d eps / d lambda
+    (1 in small strain). The areas under P(lambda) are those under (1 - omega) E eps
+    against eps, so :func:`band_stretch` keeps the same rho in every measure.
+    """
     if isinstance(r, int | float) and r == 1.0:
         return law(eps)
-    e = band_strain(eps, eps0, band_stretch(r, beta))
-    ratio = ufl.conditional(ufl.gt(eps, eps0), e / ufl.max_value(eps, eps0), 1.0)
+    e = band_strain(eps, eps0, band_stretch(r, beta), measure)
+    es = ufl.max_value(eps, eps0)
+    ratio = ufl.conditional(ufl.gt(eps, eps0), e * _nominal_factor(e, measure)
+                            / (es * _nominal_factor(es, measure)), 1.0)
     return 1 - (1 - law(e)) * ratio
 
 
-def matrix_damage(eps_m, mat: Matrix, r=1.0, total: bool = False):
+def matrix_damage(eps_m, mat: Matrix, r=1.0, total: bool = False, measure: str = "small"):
     """Eq. (15): omega_m linear from eps_mc to eps_mf, driven by eps_m^+ of eq. (13).
 
-    ``total``: the band keeps the whole dissipation, not only the post-onset part."""
+    ``total``: the band keeps the whole dissipation, not only the post-onset part.
+    ``measure``: the strain measure of eps_m, in which the band finds the opening."""
     return _in_band(lambda e: _linear_ramp(e, mat.eps_mc, mat.eps_mf), eps_m, mat.eps_mc, r,
-                    _beta(mat) if total else 0.0)
+                    _beta(mat) if total else 0.0, measure)
 
 
-def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0, total: bool = False):
+def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0, total: bool = False,
+                      measure: str = "small"):
     """Eq. (19): two-stage axial damage omega_N of a triad, driven by eps_N (eq. 4)."""
     return _in_band(lambda e: _axial(e, law), eps_N, law.eps_N0, r,
-                    _beta(law) if total else 0.0)
+                    _beta(law) if total else 0.0, measure)
 
 
 def _axial(e, law: YarnAxialDamage):
@@ -152,10 +210,11 @@ def transverse_strain(eps_M, eps_L):
     return ufl.sqrt(eps_M**2 + eps_L**2 + 1e-24)
 
 
-def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool = False):
+def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool = False,
+                           measure: str = "small"):
     """Eq. (20): omega_T linear from eps_T0 to eps_Tc."""
     return _in_band(lambda e: _linear_ramp(e, law.eps_T0, law.eps_Tc), eps_T, law.eps_T0, r,
-                    _beta(law) if total else 0.0)
+                    _beta(law) if total else 0.0, measure)
 
 
 def yarn_damage(omega_N, omega_T):

@@ -69,7 +69,7 @@ class GapTest:
         if m["triad_count"] < len(triads):  # fewer triads, merged by weight (cheaper forms)
             triads = triads.merged(m["triad_count"])
         self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True,
-                                    band_energy=m["band_energy"])
+                                    band_energy=m["band_energy"], band_axis=m["band_axis"])
         ratio = None
         self.coarse = None  # local cells wider than h_ref: their softening is not regularised
         if m["crack_band"] and self.model.effects.any_damage:
@@ -264,6 +264,17 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         # equilibrium, where Newton inverts cells); the next step's passes go on from it
         p.advance(equilibrium=unsettled)
         psi = stored()
+        if p.has_history and not jump:
+            # the release at the step's two ends, psi(u, kappa_n) - psi(u, kappa_n+1) at u_n
+            # and at u_n+1; ends that disagree by more than 3x (measured at most 2.5x on
+            # resolved steps) mean the damage did not grow along the step but snapped at one
+            # end (the last of the ligament breaking at an end step, the predictor's error
+            # blind to it at the damage cap): a jump, whatever its step size. A release below
+            # 0.1% of the stored energy is left to the trapezoid (at the onset the external
+            # work's quadrature error is larger than it)
+            ends = (energy["stored"] - stored(w=w_n), stored(kappa=kappa_n) - psi)
+            significant = abs(sum(ends)) > 2e-3 * max(energy["stored"], psi)
+            jump = significant and abs(ends[1] - ends[0]) > 0.5 * abs(sum(ends))
         if jump:
             released = energy["external"] - external_n - (psi - energy["stored"])
             energy["dissipated"] += released
@@ -271,8 +282,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             energy["least_jump_release"] = min(energy["least_jump_release"], released)
             energy["jumps"] += 1
         elif p.has_history:
-            energy["dissipated"] += 0.5 * ((energy["stored"] - stored(w=w_n))
-                                           + (stored(kappa=kappa_n) - psi))
+            energy["dissipated"] += 0.5 * sum(ends)
         energy["stored"] = psi
         state["step"] += 1
         P = s.reaction() * H0

@@ -137,7 +137,7 @@ class TriadProblem:
             self.kappa_new = np.zeros_like(self.kappa_old.x.array)
             kappa_impl = model.history_update(self.H, self.kappa_old)
             kappa = kappa_impl if scheme == "implicit" else self.kappa_trial
-            dmg = model.damage(kappa, r)
+            dmg = model.damage(kappa, r, measure)
             cap = damage_cap
             dmg_t = (None if dmg[0] is None else ufl.min_value(dmg[0], cap),
                      [None if o is None else ufl.min_value(o, cap) for o in dmg[1]])
@@ -147,7 +147,7 @@ class TriadProblem:
             if self.broken is not None:  # a broken point keeps its history (see below)
                 kappa_impl = ufl.conditional(self.broken, self.kappa_trial, kappa_impl)
             self._kappa_expr = compat.expression(kappa_impl, self.q_points)
-            om, omu = model.damage(self._kappa_eval, r)
+            om, omu = model.damage(self._kappa_eval, r, measure)
             self._damage_expr = compat.expression(
                 ufl.as_vector([om if om is not None else 0.0]
                               + [o if o is not None else 0.0 for o in omu]), self.q_points)
@@ -302,7 +302,7 @@ class TriadProblem:
         m = self.model
         if self.has_history:
             om, omu = m.damage(self.kappa_old, 1.0 if self.band_ratio is None
-                               else self.band_ratio)
+                               else self.band_ratio, self.measure)
         else:
             om, omu = None, [None] * len(m.triads)
         s = self.cauchy_stress()

@@ -54,6 +54,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "crack_band": True,  # scale the softening branches by h / h_ref
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
         "band_energy": "total",  # the band keeps per crack area: each law's total | post_onset
+        "band_axis": "strain",  # the band stretches each law along its strain | the opening
     },
     "solver": {
         "scheme": "staggered",  # staggered | implex | implicit
@@ -90,6 +91,7 @@ _CHOICES = {
     "loading.grip_x": ("clamped", "sliding"),
     "model.strain": ("small", "green", "hencky"),
     "model.band_energy": ("total", "post_onset"),
+    "model.band_axis": ("opening", "strain"),
     "solver.scheme": ("implex", "staggered", "implicit"),
     "solver.control": ("crack_opening", "grip"),
 }

@@ -80,6 +80,58 @@ def test_total_band_energy_keeps_the_whole_dissipation_per_crack_area(law):
     assert r * band == pytest.approx(cal, rel=2e-4)
 
 
+# uniaxial stretch lambda of a strain e, its inverse, and d e / d lambda (numpy, independent
+# of damage.py): the nominal stress of the conjugate stress s is s * de/dlambda
+KINEMATICS = {"hencky": (np.exp, np.log, lambda e: np.exp(-e)),
+              "green": (lambda e: np.sqrt(1 + 2 * e), lambda lam: (lam**2 - 1) / 2,
+                        lambda e: np.sqrt(1 + 2 * e))}
+
+
+@pytest.mark.parametrize("measure", ["hencky", "green"])
+@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+def test_crack_band_is_posed_on_the_opening_at_finite_strain(law, measure):
+    """r = 1/4, post-onset band: its nominal stress against the stretch is the
+    calibrated one with the post-onset stretch x 4, P_band(lambda0 + (lambda - lambda0)/r)
+    = P(lambda): a band of h opens by h (lambda - 1) as far as one of h_ref."""
+    r = 0.25
+    f, eps0, arg = LAWS[law]
+    stretch, strain, de_dlam = KINEMATICS[measure]
+    lam0 = stretch(eps0)
+    lam_cal = np.linspace(lam0, stretch(eps0 + 0.6), 4001)
+    lam_band = lam0 + (lam_cal - lam0) / r
+    e_cal, e_band = strain(lam_cal), strain(lam_band)
+    w_cal = scalar_law(f, e_cal, arg)
+    w_band = scalar_law(lambda e, a: f(e, a, r, measure=measure), e_band, arg)
+    P_cal = (1 - w_cal) * e_cal * de_dlam(e_cal)
+    P_band = (1 - w_band) * e_band * de_dlam(e_band)
+    np.testing.assert_allclose(P_band, P_cal, rtol=1e-9, atol=1e-12)
+    assert 0 < w_band[1] < 1 and w_band[-1] == pytest.approx(1.0)  # the grid spans the branch
+
+
+@pytest.mark.parametrize("measure", ["hencky", "green"])
+@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+def test_total_band_on_the_opening_keeps_the_nominal_work_per_crack_area(law, measure):
+    """band_energy "total", r = 1/4, finite strain: h x the work of the band's nominal
+    stress over its stretch, from 1 to rupture, = h_ref x the calibrated law's."""
+    r = 0.25
+    f, eps0, arg = LAWS[law]
+    stretch, strain, de_dlam = KINEMATICS[measure]
+    beta = dmg.onset_energy_fraction(arg) / (1 - dmg.onset_energy_fraction(arg))
+    rho = dmg.band_stretch(r, beta)
+
+    def work(lam, w_of_e):
+        e = strain(lam)
+        P = (1 - w_of_e(e)) * e * de_dlam(e)
+        assert P[-1] < 1e-9 * P.max()  # broken by the end of the grid
+        return np.sum(0.5 * (P[1:] + P[:-1]) * np.diff(lam))
+
+    lam_end = stretch(eps0 + 0.6)
+    cal = work(np.linspace(1.0, lam_end, 60001), lambda e: scalar_law(f, e, arg))
+    band = work(np.linspace(1.0, stretch(eps0) + (lam_end - stretch(eps0)) / rho, 600001),
+                lambda e: scalar_law(lambda c, a: f(c, a, r, True, measure), e, arg))
+    assert r * band == pytest.approx(cal, rel=2e-4)
+
+
 @pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
 def test_onset_energy_fraction_is_the_law_s_pre_onset_share(law):
     """onset_energy_fraction against the area under the UFL law's (1 - omega) eps."""

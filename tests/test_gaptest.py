@@ -190,17 +190,22 @@ def test_halving_the_step_tolerance_moves_P_max_and_G_f_below_2_percent(tmp_path
     assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.02)
 
 
-def test_energy_balance_through_fracture(shared_tmp):
+@pytest.mark.parametrize("axis", ["strain", "opening"])
+def test_energy_balance_through_fracture(shared_tmp, axis):
     """To separation: external work = stored + dissipated within 0.5%, the dissipation
     int Y d(omega) by the trapezoid rule along the path; the unstable jumps (steps no
-    smaller step resolves) release a non-negative energy, which they dissipate."""
-    out = shared_tmp("energy_fracture")
+    smaller step resolves, or whose two ends release more than 3x apart) release a
+    non-negative energy, which they dissipate. Along the opening the last of the ligament
+    snaps within one step that the predictor's error does not see (measured: the
+    trapezoid then over-counts the dissipation by 10%)."""
+    out = shared_tmp(f"energy_fracture_{axis}")
     # The default damage tolerance 0.1 and max_step halved:
     # the step control bounds the predictor's error, not the damage increment whose
     # Y d(omega) the trapezoid rule integrates (measured: 0.88 / 0.37 / 0.14% at damage
     # tolerance 0.2 / 0.1 / 0.05)
     s = run_scene(load_scene(QUICK, ["model.geometric_stage=false", 'solver.scheme="staggered"',
-                                     "solver.stagger_tolerance=3e-3", "solver.max_step=2.5e-4"]),
+                                     "solver.stagger_tolerance=3e-3", "solver.max_step=2.5e-4",
+                                     f'model.band_axis="{axis}"']),
                   out)
     assert s["completed"]
     assert s["energy_balance_error"] < 5e-3
