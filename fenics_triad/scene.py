@@ -83,8 +83,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 ASSUMED = {
     "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_width",
     "geometry.stitch_width", "geometry.stitch_height", "geometry.clip_extent", "geometry.clip_gap",
-    "loading.grip_x", "model.h_ref", "mesh.far_size", "mesh.band_size", "mesh.band_height",
-    "solver.damage_cap",
+    "loading.grip_x", "model.h_ref", "model.band_axis", "mesh.far_size", "mesh.band_size",
+    "mesh.band_height", "solver.damage_cap",
 }
 
 _CHOICES = {
