@@ -36,7 +36,7 @@ def write_scene(out: Path, scene: dict, comm) -> None:
     comm.Barrier()
 
 
-def write(out: Path, gt, state: dict, energy: dict, saved: dict) -> None:
+def write(out: Path, gt, state: dict, energy: dict, saved: dict, cells: dict) -> None:
     p, s = gt.problem, gt.solver
     arrays = dict(w=p.w.x.array, lam=np.array(s.lam), sigma_scale=np.array(
         float(gt.sigma_scale.value)), ranks=np.array(gt.comm.size))
@@ -44,6 +44,7 @@ def write(out: Path, gt, state: dict, energy: dict, saved: dict) -> None:
         arrays.update(kappa_old=p.kappa_old.x.array, kappa_prev=p.kappa_prev.x.array,
                       kappa_trial=p.kappa_trial.x.array)
     arrays.update({f"saved_{k}": v for k, v in saved.items()})
+    arrays.update({f"cells_{k}": v for k, v in cells.items()})
     meta = json.dumps(dict(state=state, energy=energy))
     path = _dir(out) / f"rank{gt.comm.rank}.npz"
     tmp = path.with_suffix(".tmp.npz")
@@ -70,7 +71,7 @@ def read(out: Path, scene: dict, comm) -> dict:
     return data
 
 
-def restore(data: dict, gt, state: dict, energy: dict, saved: dict) -> None:
+def restore(data: dict, gt, state: dict, energy: dict, saved: dict, cells: dict) -> None:
     p, s = gt.problem, gt.solver
     if data["w"].shape != p.w.x.array.shape:
         raise InputError("--restart", "the checkpoint's mesh partition differs", None)
@@ -84,6 +85,8 @@ def restore(data: dict, gt, state: dict, energy: dict, saved: dict) -> None:
     for k, v in data.items():
         if k.startswith("saved_"):
             saved[k[len("saved_"):]] = v
+        elif k.startswith("cells_"):
+            cells[k[len("cells_"):]] = v
     meta = json.loads(str(data["meta"]))
     state.update(meta["state"])
     energy.update(meta["energy"])

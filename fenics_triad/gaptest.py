@@ -216,33 +216,46 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     saved = {}  # the previous step's state, to write the fields at P_max
     # energy on the converged path (see commit): external work of grip and clips, stored
     # energy, dissipation
-    energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy() * H0,
+    psi_cells = p.secant_energy_cells()
+    potential = gt.model.has_potential
+    energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy(psi_cells) * H0,
                   side_force=0.0, travel=0.0, P_eq=0.0, released_in_jumps=0.0, jumps=0,
                   least_jump_release=math.inf)
+    # per owned cell (J): the secant energy and what damage released of it
+    cells = {} if not p.has_history else dict(stored=psi_cells * H0,
+                                               dissipated=np.zeros_like(psi_cells))
     if ckpt is not None:
-        checkpoint.restore(ckpt, gt, state, energy, saved)
+        checkpoint.restore(ckpt, gt, state, energy, saved, cells)
     else:
         checkpoint.write_scene(out, scene, comm)
     writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"],
                           continue_at=state["step"] if ckpt is not None else None)
+    regions = _Regions(gt.mesh, scene["mesh"], H0)
+    if cells:
+        writer.add_cell_field("dissipated_energy_J_m3",
+                              lambda: cells["dissipated"] / regions.volume)
     sxx = load["sigma_xx"]
     rows = []
 
     def save_checkpoint():
-        checkpoint.write(out, gt, state, energy, saved)
+        checkpoint.write(out, gt, state, energy, saved, cells)
 
     def stored(w=None, kappa=None):
-        """Stored energy (J) at state w and history kappa (None: the current ones)."""
+        """Secant energy (J) per owned cell at state w and history kappa (None: the
+        current ones); None for an elastic model without a potential."""
         keep = []
         for arr, value in ((p.w.x.array, w), (p.kappa_trial.x.array if p.has_history
                                               else None, kappa)):
             if value is not None:
                 keep.append((arr, arr.copy()))
                 arr[:] = value
-        psi = p.stored_energy() * H0
+        psi = p.secant_energy_cells()
         for arr, old in keep:
             arr[:] = old
-        return psi
+        return None if psi is None else psi * H0
+
+    def total(c):
+        return comm.allreduce(float(c.sum()), op=MPI.SUM)
 
     def commit(phase, res, err, cuts, passes=0, jump=False, unsettled=False):
         # energy along the converged path, each term by the trapezoid rule between steps
@@ -250,7 +263,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         # int Y d(omega) from the release Y(u) . (omega_n+1 - omega_n) at both ends,
         # which is psi(u, kappa_n) - psi(u, kappa_n+1) since psi is linear in omega.
         # An unstable jump has no path between its ends: it dissipates what it releases,
-        # W_ext - delta psi, which must not be negative (counted apart)
+        # W_ext - delta psi, which must not be negative (counted apart); per cell, in
+        # proportion to what its ends release there
         external_n = energy["external"]
         P_eq = s.reaction() * H0
         side_force, travel = float(gt.sigma_scale.value) * sxx * H0, gt.clip_travel()
@@ -263,7 +277,11 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         # history, not with its own (committing that would start the next step far from
         # equilibrium, where Newton inverts cells); the next step's passes go on from it
         p.advance(equilibrium=unsettled)
-        psi = stored()
+        psi_c = stored()
+        psi = total(psi_c) if potential else math.nan
+        if p.has_history:
+            ends_c = (cells["stored"] - stored(w=w_n), stored(kappa=kappa_n) - psi_c)
+            ends = (total(ends_c[0]), total(ends_c[1]))
         if p.has_history and not jump:
             # the release at the step's two ends, psi(u, kappa_n) - psi(u, kappa_n+1) at u_n
             # and at u_n+1; ends that disagree by more than 3x (measured at most 2.5x on
@@ -272,7 +290,6 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             # blind to it at the damage cap): a jump, whatever its step size. A release below
             # 0.1% of the stored energy is left to the trapezoid (at the onset the external
             # work's quadrature error is larger than it)
-            ends = (energy["stored"] - stored(w=w_n), stored(kappa=kappa_n) - psi)
             significant = abs(sum(ends)) > 2e-3 * max(energy["stored"], psi)
             jump = significant and abs(ends[1] - ends[0]) > 0.5 * abs(sum(ends))
         if jump:
@@ -282,8 +299,18 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             energy["least_jump_release"] = min(energy["least_jump_release"], released)
             energy["jumps"] += 1
         elif p.has_history:
-            energy["dissipated"] += 0.5 * sum(ends)
+            energy["dissipated"] += 0.5 * sum(ends) if potential else math.nan
+        if p.has_history:
+            # per cell: the trapezoid; a jump's release in proportion to its ends' there.
+            # Without a potential the secant energy's release (no balance to close)
+            release = 0.5 * (ends_c[0] + ends_c[1])
+            if jump and potential:
+                share = np.maximum(release, 0.0)
+                release = released * share / max(total(share), 1e-300)
+            cells["dissipated"] += release
         energy["stored"] = psi
+        if cells:
+            cells["stored"] = psi_c
         state["step"] += 1
         P = s.reaction() * H0
         dlam = s.lam - state["lam_prev"]
@@ -367,7 +394,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                     n_unstable_jumps=energy["jumps"],
                     tail_under_grip_control_from_step=state["grip_tail_step"],
                     max_omega_matrix_unregularised=state["coarse_omega"][0],
-                    max_omega_yarn_unregularised=state["coarse_omega"][1])
+                    max_omega_yarn_unregularised=state["coarse_omega"][1],
+                    **(regions.split(cells["dissipated"]) if cells else {}))
 
     completed, reason = False, ""
     try:
@@ -402,6 +430,42 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         writer.close()
         s.destroy()
     return result
+
+
+class _Regions:
+    """Owned cells by place: the crack row |y| < band_size/2, the rest of the band
+    |y| <= band_height/2, the rest of the specimen, and rows of band_size by distance
+    from the crack line (cell midpoints)."""
+
+    def __init__(self, msh, mesh_scene: dict, thickness: float):
+        from dolfinx import mesh as dmesh
+        from dolfinx.fem import petsc as fem_petsc
+
+        self.comm = msh.comm
+        tdim = msh.topology.dim
+        n = msh.topology.index_map(tdim).size_local
+        y = np.abs(dmesh.compute_midpoints(msh, tdim, np.arange(n, dtype=np.int32))[:, 1])
+        s, b = mesh_scene["band_size"], mesh_scene["band_height"] / 2
+        self.row = y < s / 2
+        self.band = (y <= b) & ~self.row
+        self.distance = np.minimum(np.floor(y / s + 0.5), np.ceil(b / s)).astype(int)
+        self.n_rows = self.comm.allreduce(int(self.distance.max(initial=0)), op=MPI.MAX) + 1
+        V0 = compat.scalar_space(msh, "DG", 0)
+        vec = fem_petsc.assemble_vector(compat.form(ufl.TestFunction(V0) * ufl.dx(domain=msh)))
+        self.volume = vec.array_r[compat.cell_dofs(V0)[:n, 0]] * thickness  # m^3
+        vec.destroy()
+
+    def split(self, dissipated: np.ndarray) -> dict:
+        """Summary keys: the dissipation (J) in each region and by distance row."""
+        def total(mask):
+            return self.comm.allreduce(float(dissipated[mask].sum()), op=MPI.SUM)
+
+        rows = np.bincount(self.distance, weights=dissipated, minlength=self.n_rows)
+        rows = self.comm.allreduce(rows, op=MPI.SUM)
+        return dict(dissipated_crack_row_J=total(self.row),
+                    dissipated_band_off_row_J=total(self.band),
+                    dissipated_outside_band_J=total(~(self.row | self.band)),
+                    dissipated_by_distance_row_J=[float(v) for v in rows])
 
 
 def _watch_coarse_cells(gt: GapTest, dmg, state) -> None:

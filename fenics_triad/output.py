@@ -93,6 +93,12 @@ class ResultWriter:
             else:
                 self._u = fem.Function(problem.W, name="displacement_m")
         self.last_written = None
+        self._extra = []
+
+    def add_cell_field(self, name: str, values) -> None:
+        """Write a DG0 field with the fields: ``values()`` gives it per owned cell."""
+        if self.xdmf is not None:
+            self._extra.append((fem.Function(self._dg0[0].function_space, name=name), values))
 
     def row(self, values: dict) -> None:
         if self._csv is not None:
@@ -112,6 +118,11 @@ class ResultWriter:
             self._u.x.array[:] = self.p.w.x.array
         self.xdmf.write_function(self._u, time)
         for f in self._dg0:
+            self.xdmf.write_function(f, time)
+        for f, values in self._extra:
+            v = values()
+            f.x.array[self._dg0_dofs[:len(v)]] = v
+            f.x.scatter_forward()
             self.xdmf.write_function(f, time)
         self.last_written = time
 

@@ -23,6 +23,7 @@ from mpi4py import MPI
 import numpy as np
 import ufl
 from dolfinx import fem
+from dolfinx.fem import petsc as fem_petsc
 
 from . import compat
 from .constitutive import TriadComposite
@@ -180,11 +181,18 @@ class TriadProblem:
         if external is not None:
             R = R - external(v)
         J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
-        # stored energy per unit thickness (J/m), only where a potential exists
+        # secant energy per unit thickness (J/m): the stored energy where a potential
+        # exists; damage growing at a fixed state releases it (the dissipation, per cell)
         psi = self._where_intact(0.5 * ufl.inner(self.T, self.H),
                                  lambda: 0.5 * ufl.inner(self._T_res, self._eps))
-        self.stored_energy_form = (compat.form(psi * self.dx) if model.has_potential
-                                   else None)
+        # per owned cell (a DG0 test function), so that the dissipation can be told by place
+        self.stored_energy_form = None
+        if model.has_potential or nh:
+            V0 = compat.scalar_space(msh, "DG", 0)
+            self.stored_energy_form = compat.form(psi * ufl.TestFunction(V0) * self.dx)
+            self._psi_cells = fem_petsc.create_vector(self.stored_energy_form)
+            n_owned = msh.topology.index_map(msh.topology.dim).size_local
+            self._owned_cell_dofs = compat.cell_dofs(V0)[:n_owned, 0]
         self.residual = compat.form(R)
         self.jacobian = compat.form(J)
         self.jacobian_lifting = compat.form(ufl.action(J, self.g))
@@ -268,11 +276,26 @@ class TriadProblem:
             self.kappa_old.x.array[:] = self.kappa_new
             self.kappa_trial.x.array[:] = self.kappa_new
 
-    def stored_energy(self) -> float:
-        """psi = int 1/2 T : H dx at the current state and damage (NaN without a potential)."""
+    def secant_energy_cells(self) -> np.ndarray | None:
+        """int 1/2 T : H dx over each owned cell at the current state and damage (per unit
+        thickness in 2D), the stored energy where a potential exists; None for an
+        elastic model without one."""
         if self.stored_energy_form is None:
+            return None
+        vec = self._psi_cells
+        with vec.localForm() as local:
+            local.set(0.0)
+        fem_petsc.assemble_vector(vec, self.stored_energy_form)
+        return vec.array_r[self._owned_cell_dofs].copy()
+
+    def stored_energy(self, cells: np.ndarray | None = None) -> float:
+        """psi = int 1/2 T : H dx at the current state and damage (NaN without a potential);
+        ``cells``: sum these values of :meth:`secant_energy_cells` instead."""
+        if not self.model.has_potential:
             return math.nan
-        return self.mesh.comm.allreduce(fem.assemble_scalar(self.stored_energy_form), op=MPI.SUM)
+        if cells is None:
+            cells = self.secant_energy_cells()
+        return self.mesh.comm.allreduce(float(cells.sum()), op=MPI.SUM)
 
     def min_jacobian(self) -> float:
         """Smallest in-plane (2D) or full (3D) det F over all quadrature points."""

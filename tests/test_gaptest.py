@@ -71,7 +71,8 @@ def _check_fields(out, s, curve):
         times.setdefault(name, []).append(float(t.get("Value")))
         paths.setdefault(name, []).append(attr.find("DataItem").text.strip())
     assert set(times) == {"displacement_m", "omega_matrix", "omega_yarn_max",
-                          "omega_yarn_mean", "sigma_xx_Pa", "sigma_yy_Pa"}
+                          "omega_yarn_mean", "sigma_xx_Pa", "sigma_yy_Pa",
+                          "dissipated_energy_J_m3"}
     steps = times["displacement_m"]
     assert all(times[k] == steps for k in times) and steps == sorted(steps)
     for stage in ("step_first_matrix_damage", "step_first_yarn_rupture", "step_P_max",
@@ -100,6 +101,18 @@ def _check_fields(out, s, curve):
         broken = (data("omega_matrix", -1)[:, 0] > 0.99) & (np.abs(centre[:, 0]) > x0)
         assert np.abs(centre[broken, 1]).max() < band / 2
         assert area[broken].sum() == pytest.approx(2 * (0.025 - x0) * band, rel=1e-9)
+        # the dissipation density integrates to the summary's regions, is nowhere negative
+        # (damage only grows, and lowers the secant energy), and the crack row holds most
+        # of it (the band localises)
+        d = data("dissipated_energy_J_m3", -1)[:, 0] * area * 1.5e-3
+        row = np.abs(centre[:, 1]) < band / 2
+        regions = (s["dissipated_crack_row_J"], s["dissipated_band_off_row_J"],
+                   s["dissipated_outside_band_J"])
+        assert d.sum() == pytest.approx(sum(regions), rel=1e-9)
+        assert sum(s["dissipated_by_distance_row_J"]) == pytest.approx(sum(regions), rel=1e-9)
+        assert d[row].sum() == pytest.approx(s["dissipated_crack_row_J"], rel=1e-9)
+        assert d.min() >= -1e-12 * d.max()
+        assert s["dissipated_crack_row_J"] > 0.8 * sum(regions)
 
 
 @pytest.mark.serial
@@ -117,6 +130,10 @@ def test_two_ranks_give_the_serial_curve(tmp_path):
     sa = json.loads((tmp_path / "s" / "summary.json").read_text())
     sb = json.loads((tmp_path / "p" / "summary.json").read_text())
     assert sb["G_f_J_m2"] == pytest.approx(sa["G_f_J_m2"], rel=1e-6)
+    # the dissipation by place: per-cell sums over the partition
+    np.testing.assert_allclose(sb["dissipated_by_distance_row_J"],
+                               sa["dissipated_by_distance_row_J"], rtol=1e-6,
+                               atol=1e-9 * sum(sa["dissipated_by_distance_row_J"]))
 
 
 BAD = [
@@ -214,6 +231,10 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     # the balance checks the part the path resolves (measured: a sixth; yarn ruptures in
     # the coarse band of this scene are snaps, README)
     assert s["dissipated_J"] - s["energy_released_in_jumps_J"] > 0.1 * s["dissipated_J"]
+    # per cell the same account: the regions add up to it, jumps included
+    regions = (s["dissipated_crack_row_J"] + s["dissipated_band_off_row_J"]
+               + s["dissipated_outside_band_J"])
+    assert regions == pytest.approx(s["dissipated_J"], rel=1e-9)
 
 
 @pytest.mark.slow  # two reference runs, about 20 min
