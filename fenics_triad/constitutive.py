@@ -183,7 +183,8 @@ class TriadComposite:
             i = 1
         omega_N = [None] * K
         if e.yarn_axial_damage:
-            omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, *band)
+            omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, *band,
+                                             stage=self.geometric_stage(k))
                        for k in range(K)]
             i += K
         omega_T = [None] * K
@@ -192,6 +193,14 @@ class TriadComposite:
                                                   *band)
                        for k in range(K)]
         return omega_m, [dmg.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
+
+    def geometric_stage(self, k: int) -> dmg.GeometricStage | None:
+        """Triad k's axial stress under eq. (10), which its axial damage and crack band act
+        on (None: eq. 11, or the stage off)."""
+        if not (self.effects.geometric_stage and self.triads.geometric[k]):
+            return None
+        return dmg.GeometricStage(self.params.yarn_geometric.eps_sw,
+                                  float(self._C_geo.normal[0, 0] / self._C_yar.normal[0, 0]))
 
     # -- stress ----------------------------------------------------------------------
     def triad_stress(self, H, k: int, omega=None):

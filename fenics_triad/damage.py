@@ -28,6 +28,7 @@ calibrated band opens by millimetres (README, crack band).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -37,6 +38,7 @@ import ufl
 from .parameters import Matrix, YarnAxialDamage, YarnTransverseDamage
 
 __all__ = [
+    "GeometricStage",
     "band_strain",
     "band_stretch",
     "matrix_damage",
@@ -129,21 +131,53 @@ def band_strain(eps, eps0: float, rho=1.0, measure: str = "small"):
     return ufl.conditional(ufl.gt(eps, eps0), e, eps)
 
 
-def _in_band(law, eps, eps0: float, r, beta: float = 0.0, measure: str = "small"):
+@dataclasses.dataclass(frozen=True)
+class GeometricStage:
+    """Eq. (10) along a geometric triad's axis: its undamaged stress under uniaxial eps_N,
+    per unit C_NN of the yarn, is k eps below eps_sw and eps - (1 - k) eps_sw above it
+    (the switch alpha = 1 - eps_sw / eps_N mixes k eps and eps), k = C_NN,geo / C_NN,yar.
+
+    A damage law acts on this stress, not on eps: the crack band maps it, and its energies
+    are under it (with Table I's eps_sw = 0.12 the stress at the axial onset 0.40 is 70% of
+    the linear one, and the linear mapping gave a fine band up to 1.4x the stress the
+    calibrated branch has)."""
+
+    eps_sw: float
+    k: float
+
+    def __post_init__(self):
+        if not (self.eps_sw > 0 and 0 < self.k <= 1):
+            raise ValueError(f"GeometricStage: need eps_sw > 0 and 0 < k <= 1, got {self}")
+
+    def stress(self, eps):
+        """k eps below eps_sw, eps - (1 - k) eps_sw above (float, numpy or UFL)."""
+        if isinstance(eps, float | np.ndarray):
+            return np.where(eps < self.eps_sw, self.k * eps, eps - (1 - self.k) * self.eps_sw)
+        return ufl.conditional(ufl.lt(eps, self.eps_sw), self.k * eps,
+                               eps - (1 - self.k) * self.eps_sw)
+
+
+def _linear(eps):
+    return eps
+
+
+def _in_band(law, eps, eps0: float, r, beta: float = 0.0, measure: str = "small",
+             stress=_linear):
     """The law of a band of ratio r: its branch of nominal stress against the opening
     stretched by 1/rho, so that P_band(lambda) = P(lambda~) (eps~ of :func:`band_strain`).
 
-    With P = (1 - omega) E eps d eps / d lambda that is
-    1 - omega_band(eps) = (1 - omega(eps~)) eps~ g(eps~) / (eps g(eps)), g = d eps / d lambda
-    (1 in small strain). The areas under P(lambda) are those under (1 - omega) E eps
-    against eps, so :func:`band_stretch` keeps the same rho in every measure.
+    With P = (1 - omega) E s(eps) d eps / d lambda (s = ``stress``, the undamaged stress per
+    unit modulus: eps, or a :class:`GeometricStage`'s) that is
+    1 - omega_band(eps) = (1 - omega(eps~)) s(eps~) g(eps~) / (s(eps) g(eps)),
+    g = d eps / d lambda (1 in small strain). The areas under P(lambda) are those under
+    (1 - omega) E s against eps, so :func:`band_stretch` keeps the same rho in every measure.
     """
     if isinstance(r, int | float) and r == 1.0:
         return law(eps)
     e = band_strain(eps, eps0, band_stretch(r, beta), measure)
     es = ufl.max_value(eps, eps0)
-    ratio = ufl.conditional(ufl.gt(eps, eps0), e * _nominal_factor(e, measure)
-                            / (es * _nominal_factor(es, measure)), 1.0)
+    ratio = ufl.conditional(ufl.gt(eps, eps0), stress(e) * _nominal_factor(e, measure)
+                            / (stress(es) * _nominal_factor(es, measure)), 1.0)
     return 1 - (1 - law(e)) * ratio
 
 
@@ -157,10 +191,14 @@ def matrix_damage(eps_m, mat: Matrix, r=1.0, total: bool = False, measure: str =
 
 
 def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0, total: bool = False,
-                      measure: str = "small"):
-    """Eq. (19): two-stage axial damage omega_N of a triad, driven by eps_N (eq. 4)."""
+                      measure: str = "small", stage: GeometricStage | None = None):
+    """Eq. (19): two-stage axial damage omega_N of a triad, driven by eps_N (eq. 4).
+
+    ``stage``: the triad's geometric stage (10), the stress the band maps (None: eq. 11's
+    linear yarn)."""
     return _in_band(lambda e: _axial(e, law), eps_N, law.eps_N0, r,
-                    _beta(law) if total else 0.0, measure)
+                    _beta(law, stage) if total else 0.0, measure,
+                    _linear if stage is None else stage.stress)
 
 
 def _axial(e, law: YarnAxialDamage):
@@ -179,14 +217,18 @@ def _ramp_energy(eps0: float, eps1: float) -> float:
 
 
 @functools.cache  # the laws are frozen dataclasses; the axial tail is integrated once
-def onset_energy_fraction(law) -> float:
+def onset_energy_fraction(law, stage: GeometricStage | None = None) -> float:
     """Share of a law's dissipation (full damage, r = 1, per unit E) that is the energy
     eps0^2 / 2 stored up to its onset, the share the crack band does not rescale.
 
     ``law``: Matrix, YarnAxialDamage or YarnTransverseDamage. The post-onset energy is
     the area under (1 - omega) eps: closed form for the ramps (15), (20); for (19) the
     drop to eps_N1 plus the stage-3 tail R_1 exp(-R_2 x^q), integrated numerically.
+    ``stage`` (YarnAxialDamage only): the areas are under (1 - omega) s of a geometric
+    triad instead, integrated numerically.
     """
+    if stage is not None:
+        return _staged_onset_fraction(law, stage)
     if isinstance(law, Matrix):
         eps0, post = law.eps_mc, _ramp_energy(law.eps_mc, law.eps_mf)
     elif isinstance(law, YarnTransverseDamage):
@@ -200,8 +242,23 @@ def onset_energy_fraction(law) -> float:
     return 0.5 * eps0**2 / (0.5 * eps0**2 + post)
 
 
-def _beta(law) -> float:
-    f = onset_energy_fraction(law)
+def _staged_onset_fraction(law: YarnAxialDamage, stage: GeometricStage) -> float:
+    e0, e1 = law.eps_N0, law.eps_N1
+    sw, k = min(stage.eps_sw, e0), stage.k
+    # int_0^eps0 s: k eps^2 / 2 to the switch, then the shifted line
+    a = (1 - k) * stage.eps_sw
+    onset = 0.5 * k * sw**2 + 0.5 * ((e0 - a) ** 2 - (sw - a) ** 2)
+    e2 = np.linspace(e0, e1, 20001)
+    drop = (1 - (1 + law.R_drop) * (1 - e0 / e2)) * stage.stress(e2)
+    x = np.linspace(e1 - e0, max(2 * (e1 - e0), (60 / law.R_2) ** (1 / law.q)), 200001)
+    tail = law.R_1 * np.exp(-law.R_2 * x**law.q) * stage.stress(e0 + x) / (e0 + x)
+    post = sum(float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(g)))
+               for f, g in ((drop, e2), (tail, x)))
+    return onset / (onset + post)
+
+
+def _beta(law, stage: GeometricStage | None = None) -> float:
+    f = onset_energy_fraction(law, stage)
     return f / (1 - f)
 
 

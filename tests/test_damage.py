@@ -1,9 +1,12 @@
+import functools
+
 import numpy as np
 import pytest
 from ufl_eval import scalar_law
 
 from fenics_triad import damage as dmg
 from fenics_triad import material_point as mp
+from fenics_triad.constitutive import TriadComposite
 from fenics_triad.parameters import Parameters
 
 P = Parameters()
@@ -11,6 +14,35 @@ LAWS = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),  # law, onset,
         "axial": (dmg.yarn_axial_damage, P.yarn_axial_damage.eps_N0, P.yarn_axial_damage),
         "transverse": (dmg.yarn_transverse_damage, P.yarn_transverse_damage.eps_T0,
                        P.yarn_transverse_damage)}
+# a geometric triad's axial law acts on its stage's stress (eq. 10) instead of on eps
+STAGE = TriadComposite(P).geometric_stage(1)
+LAWS["axial_geometric"] = (functools.partial(dmg.yarn_axial_damage, stage=STAGE),
+                           P.yarn_axial_damage.eps_N0, P.yarn_axial_damage)
+BAND_LAWS = ["matrix", "axial", "transverse", "axial_geometric"]
+
+
+def undamaged(law, e):
+    """The stress the law damages, per unit modulus, by eq. (10) written out in numpy:
+    alpha = 1 - eps_sw / e above eps_sw mixes k e (geometric stiffness) and e."""
+    if law != "axial_geometric":
+        return e
+    sw, k = P.yarn_geometric.eps_sw, STAGE.k
+    alpha = np.where(e < sw, 0.0, 1 - sw / np.maximum(e, sw))
+    return ((1 - alpha) * k + alpha) * e
+
+
+def test_geometric_stage_is_the_triad_s_axial_stress():
+    """STAGE.k from the stiffnesses: a geometric triad under uniaxial eps_N, through the
+    composite's UFL, has the axial stress C_NN,yar s(eps_N)."""
+    import ufl
+    from ufl_eval import evaluate
+    m = TriadComposite(P)
+    n = np.asarray(m.triads.n[1])
+    for e in (0.05, 0.3, 0.6):
+        H = ufl.as_matrix((e * np.outer(n, n)).tolist())
+        sig = np.asarray(evaluate(m.triad_stress(H, 1)))
+        C_NN = m._C_yar.normal[0, 0]
+        assert n @ sig @ n == pytest.approx(C_NN * undamaged("axial_geometric", e), rel=1e-12)
 
 
 def test_matrix_damage_breakpoints():
@@ -40,7 +72,7 @@ def test_transverse_damage_breakpoints():
         [0, 0, 0.5, 1, 1], atol=1e-12)
 
 
-@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+@pytest.mark.parametrize("law", BAND_LAWS)
 def test_crack_band_stretches_the_stress_strain_branch(law):
     """r = 1/4: the band's sigma(eps) is the law's with the post-onset strain axis x 4, so
     the post-onset energy density is 4 x the calibrated one (h g_f = h_ref g_f,ref)."""
@@ -51,7 +83,7 @@ def test_crack_band_stretches_the_stress_strain_branch(law):
     e_band = eps0 + (e_cal - eps0) / r
     w_cal = scalar_law(f, e_cal, *args)
     w_band = scalar_law(lambda e, *a: f(e, *a, r), e_band, *args)
-    s_cal, s_band = (1 - w_cal) * e_cal, (1 - w_band) * e_band
+    s_cal, s_band = (1 - w_cal) * undamaged(law, e_cal), (1 - w_band) * undamaged(law, e_band)
     np.testing.assert_allclose(s_band, s_cal, rtol=1e-9, atol=1e-12)
     energy = [np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e)) for s, e in ((s_cal, e_cal),
                                                                         (s_band, e_band))]
@@ -59,7 +91,7 @@ def test_crack_band_stretches_the_stress_strain_branch(law):
     assert energy[1] == pytest.approx(energy[0] / r, rel=1e-9)
 
 
-@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+@pytest.mark.parametrize("law", BAND_LAWS)
 def test_total_band_energy_keeps_the_whole_dissipation_per_crack_area(law):
     """band_energy "total", r = 1/4: h x (area under the band's whole (1 - omega) eps,
     onset energy included) = h_ref x the calibrated law's."""
@@ -67,11 +99,12 @@ def test_total_band_energy_keeps_the_whole_dissipation_per_crack_area(law):
     f, eps0, arg = LAWS[law]
 
     def area(w, e):
-        s = (1 - w) * e
+        s = (1 - w) * undamaged(law, e)
         assert s[-1] < 1e-9 * s.max()  # broken by the end of the grid
         return np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e))
 
-    rho = dmg.band_stretch(r, dmg.onset_energy_fraction(arg) / (1 - dmg.onset_energy_fraction(arg)))
+    frac = dmg.onset_energy_fraction(arg, STAGE if law == "axial_geometric" else None)
+    rho = dmg.band_stretch(r, frac / (1 - frac))
     assert rho < r  # more stretched than the post-onset rule
     e_cal = np.linspace(0.0, eps0 + 0.6, 60001)
     e_band = np.linspace(0.0, eps0 + 0.6 / rho, 600001)
@@ -88,7 +121,7 @@ KINEMATICS = {"hencky": (np.exp, np.log, lambda e: np.exp(-e)),
 
 
 @pytest.mark.parametrize("measure", ["hencky", "green"])
-@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+@pytest.mark.parametrize("law", BAND_LAWS)
 def test_crack_band_is_posed_on_the_opening_at_finite_strain(law, measure):
     """r = 1/4, post-onset band: its nominal stress against the stretch is the
     calibrated one with the post-onset stretch x 4, P_band(lambda0 + (lambda - lambda0)/r)
@@ -102,26 +135,26 @@ def test_crack_band_is_posed_on_the_opening_at_finite_strain(law, measure):
     e_cal, e_band = strain(lam_cal), strain(lam_band)
     w_cal = scalar_law(f, e_cal, arg)
     w_band = scalar_law(lambda e, a: f(e, a, r, measure=measure), e_band, arg)
-    P_cal = (1 - w_cal) * e_cal * de_dlam(e_cal)
-    P_band = (1 - w_band) * e_band * de_dlam(e_band)
+    P_cal = (1 - w_cal) * undamaged(law, e_cal) * de_dlam(e_cal)
+    P_band = (1 - w_band) * undamaged(law, e_band) * de_dlam(e_band)
     np.testing.assert_allclose(P_band, P_cal, rtol=1e-9, atol=1e-12)
     assert 0 < w_band[1] < 1 and w_band[-1] == pytest.approx(1.0)  # the grid spans the branch
 
 
 @pytest.mark.parametrize("measure", ["hencky", "green"])
-@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+@pytest.mark.parametrize("law", BAND_LAWS)
 def test_total_band_on_the_opening_keeps_the_nominal_work_per_crack_area(law, measure):
     """band_energy "total", r = 1/4, finite strain: h x the work of the band's nominal
     stress over its stretch, from 1 to rupture, = h_ref x the calibrated law's."""
     r = 0.25
     f, eps0, arg = LAWS[law]
     stretch, strain, de_dlam = KINEMATICS[measure]
-    beta = dmg.onset_energy_fraction(arg) / (1 - dmg.onset_energy_fraction(arg))
-    rho = dmg.band_stretch(r, beta)
+    frac = dmg.onset_energy_fraction(arg, STAGE if law == "axial_geometric" else None)
+    rho = dmg.band_stretch(r, frac / (1 - frac))
 
     def work(lam, w_of_e):
         e = strain(lam)
-        P = (1 - w_of_e(e)) * e * de_dlam(e)
+        P = (1 - w_of_e(e)) * undamaged(law, e) * de_dlam(e)
         assert P[-1] < 1e-9 * P.max()  # broken by the end of the grid
         return np.sum(0.5 * (P[1:] + P[:-1]) * np.diff(lam))
 
@@ -132,15 +165,18 @@ def test_total_band_on_the_opening_keeps_the_nominal_work_per_crack_area(law, me
     assert r * band == pytest.approx(cal, rel=2e-4)
 
 
-@pytest.mark.parametrize("law", ["matrix", "axial", "transverse"])
+@pytest.mark.parametrize("law", BAND_LAWS)
 def test_onset_energy_fraction_is_the_law_s_pre_onset_share(law):
     """onset_energy_fraction against the area under the UFL law's (1 - omega) eps."""
     f, eps0, arg = LAWS[law]
     e = np.linspace(0.0, eps0 + 0.6, 60001)  # every law is broken by eps0 + 0.6
-    s = (1 - scalar_law(f, e, arg)) * e
+    s = (1 - scalar_law(f, e, arg)) * undamaged(law, e)
     total = np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e))
+    pre = e <= eps0
+    onset = np.sum(0.5 * (s[pre][1:] + s[pre][:-1]) * np.diff(e[pre]))
     assert s[-1] < 1e-9 * s.max()
-    assert dmg.onset_energy_fraction(arg) == pytest.approx(0.5 * eps0**2 / total, rel=1e-4)
+    stage = STAGE if law == "axial_geometric" else None
+    assert dmg.onset_energy_fraction(arg, stage) == pytest.approx(onset / total, rel=1e-4)
 
 
 def test_irreversibility_load_unload_reload():
