@@ -73,6 +73,11 @@ def scalar_space(msh, family: str = "DG", degree: int = 0):
     return _space(msh, _lagrange(msh, degree, (), family))
 
 
+def cell_vector_space(msh, size: int):
+    """DG0 space with ``size`` values per cell."""
+    return _space(msh, _lagrange(msh, 0, (size,), "DG"))
+
+
 def mixed_space(msh, degree: int, e33_degree: int):
     """P_k displacement x DG_(k-1) out-of-plane strain, for 2D plane stress."""
     u_el = _lagrange(msh, degree, (2,))

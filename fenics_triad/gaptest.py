@@ -221,7 +221,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy(psi_cells) * H0,
                   side_force=0.0, travel=0.0, P_eq=0.0, released_in_jumps=0.0, jumps=0,
                   least_jump_release=math.inf)
-    # per owned cell (J): the secant energy and what damage released of it
+    # per owned cell (J), the matrix's and the yarns': the secant energy and what damage
+    # released of it
     cells = {} if not p.has_history else dict(stored=psi_cells * H0,
                                                dissipated=np.zeros_like(psi_cells))
     if ckpt is not None:
@@ -233,7 +234,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     regions = _Regions(gt.mesh, scene["mesh"], H0)
     if cells:
         writer.add_cell_field("dissipated_energy_J_m3",
-                              lambda: cells["dissipated"] / regions.volume)
+                              lambda: cells["dissipated"].sum(axis=1) / regions.volume)
     sxx = load["sigma_xx"]
     rows = []
 
@@ -456,13 +457,16 @@ class _Regions:
         vec.destroy()
 
     def split(self, dissipated: np.ndarray) -> dict:
-        """Summary keys: the dissipation (J) in each region and by distance row."""
-        def total(mask):
-            return self.comm.allreduce(float(dissipated[mask].sum()), op=MPI.SUM)
+        """Summary keys: the dissipation (J) of the matrix and of the yarns, in each region
+        and by distance row (``dissipated``: per owned cell, the two mechanisms)."""
+        def total(mask, column=slice(None)):
+            return self.comm.allreduce(float(dissipated[mask, column].sum()), op=MPI.SUM)
 
-        rows = np.bincount(self.distance, weights=dissipated, minlength=self.n_rows)
+        every = np.ones(len(dissipated), bool)
+        rows = np.bincount(self.distance, weights=dissipated.sum(axis=1), minlength=self.n_rows)
         rows = self.comm.allreduce(rows, op=MPI.SUM)
-        return dict(dissipated_crack_row_J=total(self.row),
+        return dict(dissipated_matrix_J=total(every, 0), dissipated_yarn_J=total(every, 1),
+                    dissipated_crack_row_J=total(self.row),
                     dissipated_band_off_row_J=total(self.band),
                     dissipated_outside_band_J=total(~(self.row | self.band)),
                     dissipated_by_distance_row_J=[float(v) for v in rows])

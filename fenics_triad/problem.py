@@ -181,15 +181,19 @@ class TriadProblem:
         if external is not None:
             R = R - external(v)
         J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
-        # secant energy per unit thickness (J/m): the stored energy where a potential
-        # exists; damage growing at a fixed state releases it (the dissipation, per cell)
-        psi = self._where_intact(0.5 * ufl.inner(self.T, self.H),
-                                 lambda: 0.5 * ufl.inner(self._T_res, self._eps))
-        # per owned cell (a DG0 test function), so that the dissipation can be told by place
+        # secant energy per unit thickness (J/m), the matrix's and the yarns': the stored
+        # energy where a potential exists; damage growing at a fixed state releases it (the
+        # dissipation). Per owned cell (a DG0 test function), to tell it by place
+        psi = 0.5 * ufl.inner(self.T, self.H)
+        psi_m = 0.5 * model.params.volume_fraction.matrix * ufl.inner(
+            model.matrix_stress(self.H, dmg_t[0]), self.H)
+        psi_m, psi_y = (self._where_intact(psi_m, lambda: 0.5 * ufl.inner(self._T_res, self._eps)),
+                        self._where_intact(psi - psi_m, lambda: 0.0))
         self.stored_energy_form = None
         if model.has_potential or nh:
-            V0 = compat.scalar_space(msh, "DG", 0)
-            self.stored_energy_form = compat.form(psi * ufl.TestFunction(V0) * self.dx)
+            V0 = compat.cell_vector_space(msh, 2)
+            v0 = ufl.TestFunction(V0)
+            self.stored_energy_form = compat.form((psi_m * v0[0] + psi_y * v0[1]) * self.dx)
             self._psi_cells = fem_petsc.create_vector(self.stored_energy_form)
             n_owned = msh.topology.index_map(msh.topology.dim).size_local
             self._owned_cell_dofs = compat.cell_dofs(V0)[:n_owned, 0]
@@ -279,14 +283,16 @@ class TriadProblem:
     def secant_energy_cells(self) -> np.ndarray | None:
         """int 1/2 T : H dx over each owned cell at the current state and damage (per unit
         thickness in 2D), the stored energy where a potential exists; None for an
-        elastic model without one."""
+        elastic model without one. Shape (owned cells, 2): the matrix's share
+        phi_m sigma^mat : H / 2 (a broken point's residual too) and the yarns'."""
         if self.stored_energy_form is None:
             return None
         vec = self._psi_cells
         with vec.localForm() as local:
             local.set(0.0)
         fem_petsc.assemble_vector(vec, self.stored_energy_form)
-        return vec.array_r[self._owned_cell_dofs].copy()
+        d = self._owned_cell_dofs
+        return np.stack([vec.array_r[2 * d], vec.array_r[2 * d + 1]], axis=1)
 
     def stored_energy(self, cells: np.ndarray | None = None) -> float:
         """psi = int 1/2 T : H dx at the current state and damage (NaN without a potential);

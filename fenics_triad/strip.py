@@ -18,7 +18,7 @@ from dolfinx import mesh as dmesh
 
 from . import compat
 from .constitutive import TriadComposite
-from .problem import TriadProblem
+from .problem import TriadProblem, crack_band_ratio
 from .solver import BorderedNewton
 
 __all__ = ["Strip", "StripPath"]
@@ -46,16 +46,21 @@ class Strip:
     Args:
         band: (y0, y1) rows whose history starts at ``kappa0`` (None: no band).
         kappa0: initial history vector in the band (the model's history layout).
+        h_ref: crack-band reference width (None: no crack band); every cell's ratio is
+            its height over h_ref.
     """
 
     def __init__(self, model: TriadComposite, width=0.01, length=0.05, nx=2, ny=10,
                  measure="small", scheme="implex", band=None, kappa0=None, comm=MPI.COMM_WORLD,
-                 rtol=1e-9, atol=1e-12, max_iterations=25, damage_cap=0.999999):
+                 rtol=1e-9, atol=1e-12, max_iterations=25, damage_cap=0.999999,
+                 h_ref=None):
         self.mesh = dmesh.create_rectangle(comm, [np.array([0.0, 0.0]),
                                                   np.array([width, length])], [nx, ny])
         self.width, self.length, self.band = width, length, band
+        # crack band across y (h_ref None: the laws as calibrated)
+        ratio = None if h_ref is None else crack_band_ratio(self.mesh, h_ref, normal_axis=1)[0]
         self.problem = p = TriadProblem(self.mesh, model, measure, scheme=scheme,
-                                        damage_cap=damage_cap)
+                                        band_ratio=ratio, damage_cap=damage_cap)
         if band is not None and kappa0 is not None and p.has_history:
             cells = dmesh.locate_entities(self.mesh, 2, lambda x: (x[1] >= band[0] - 1e-12)
                                           & (x[1] <= band[1] + 1e-12))

@@ -235,6 +235,8 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     regions = (s["dissipated_crack_row_J"] + s["dissipated_band_off_row_J"]
                + s["dissipated_outside_band_J"])
     assert regions == pytest.approx(s["dissipated_J"], rel=1e-9)
+    assert s["dissipated_matrix_J"] + s["dissipated_yarn_J"] == pytest.approx(regions, rel=1e-9)
+    assert min(s["dissipated_matrix_J"], s["dissipated_yarn_J"]) > 0  # both broke
 
 
 @pytest.mark.slow  # two reference runs, about 20 min

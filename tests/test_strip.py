@@ -11,6 +11,7 @@ from dolfinx import fem
 from dolfinx import mesh as dmesh
 
 from fenics_triad import compat
+from fenics_triad import damage as dmg
 from fenics_triad.constitutive import Effects, TriadComposite
 from fenics_triad.knit import from_directions
 from fenics_triad.material_point import uniaxial_stress_path
@@ -151,3 +152,44 @@ def test_staggered_steps_are_the_implicit_solution(bar, scheme):
     else:
         assert err > 1e-3
     st.destroy()
+
+
+@pytest.mark.parametrize("measure", ["small", "hencky"])
+def test_crack_band_keeps_the_bar_s_fracture_energy(measure):
+    """A bar of one geometric triad (eq. 10's stage on, the one the yarns of the knit's
+    loops have) with a weak row, pulled apart: the grip's work per cross-section is
+    h_ref x the calibrated law's whole energy int (1 - omega) E s(eps) d eps (numpy), for
+    a row of h_ref/2 and of h_ref/4 (the total band; at finite strain posed on the
+    opening, where the same integral is int P d lambda). The uniaxial case where the crack
+    band must hold exactly: only the path's discretisation separates the two."""
+    base = _bar_model()
+    p = dataclasses.replace(base.params, yarn_geometric=dataclasses.replace(
+        base.params.yarn_geometric, nu_12=0.0, nu_23=0.0))
+    model = TriadComposite(p, from_directions([[0.0, 1.0, 0.0]], [1.0], [True]),
+                           Effects(False, True, False, True), plane=True,
+                           band_axis="opening")
+    law, stage, E = p.yarn_axial_damage, model.geometric_stage(0), p.yarn.E_N
+    # eq. (10) and (19) written out: alpha mixes the geometric and the yarn stiffness
+    e = np.linspace(0.0, law.eps_N0 + 0.3, 300001)
+    alpha = np.where(e < p.yarn_geometric.eps_sw, 0.0, 1 - p.yarn_geometric.eps_sw
+                     / np.maximum(e, p.yarn_geometric.eps_sw))
+    sigma = _bar_stress(e, law, E) * ((1 - alpha) * stage.k + alpha)
+    h_ref, L = 10e-3, 0.045
+    expected = h_ref * np.sum(0.5 * (sigma[1:] + sigma[:-1]) * np.diff(e))  # J/m^2
+    for ny in (9, 18):  # rows of h_ref/2, h_ref/4
+        h = L / ny
+        row = (ny // 2 * h, (ny // 2 + 1) * h)
+        st = Strip(model, width=2e-3, length=L, nx=1, ny=ny, band=row, measure=measure,
+                   scheme="staggered", kappa0=[law.eps_N0 + 1e-4], h_ref=h_ref)
+        # the row's stretch to the band law's end: lambda~ - 1 from the onset over rho
+        rho = float(dmg.band_stretch(h / h_ref, dmg._beta(law, stage)))
+        lam0 = 1 + law.eps_N0 if measure == "small" else np.exp(law.eps_N0)
+        lam_end = 1 + (lam0 - 1) + 0.3 / rho * (lam0 if measure == "hencky" else 1)
+        openings = np.concatenate([np.linspace(0.02, lam0 - 1, 20),
+                                   lam0 - 1 + np.geomspace(1e-4, lam_end - lam0, 120)]) * h
+        path = st.follow(list(openings), mode="opening", stagger_tolerance=1e-6)
+        assert path.converged, path.reason
+        force = np.array(path.force)
+        assert abs(force[-1]) < 1e-3 * force.max()  # separated: nothing stored is left
+        assert path.external_work[-1] / st.width == pytest.approx(expected, rel=0.01), ny
+        st.destroy()
