@@ -189,8 +189,11 @@ class TriadComposite:
             i += K
         omega_T = [None] * K
         if e.yarn_transverse_damage:
+            # a geometric triad's stress follows its axial strain (the history kappa_N)
+            eps_N = [kappa[i - K + k] if e.yarn_axial_damage else None for k in range(K)]
             omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage,
-                                                  *band)
+                                                  *band, stage=self.geometric_stage(k),
+                                                  eps_N=eps_N[k])
                        for k in range(K)]
         return omega_m, [dmg.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
 

@@ -20,6 +20,9 @@ per crack area falls as the band is refined (README, crack band). With ``total``
 model.band_energy) the branch is stretched by 1/rho instead (:func:`band_stretch`),
 which keeps the whole dissipation.
 
+A geometric triad's axial law damages its stage's stress (eq. 10), not E eps: the band
+maps that stress and its energies are under it (:class:`GeometricStage`).
+
 At finite strain a law can be stretched along the opening instead, h (lambda - 1) across
 a band of height h (``measure`` names the strain measure; :func:`band_strain`): along
 its own Hencky strain, a band of h_ref/16 opens by metres before its laws end, where the
@@ -80,7 +83,9 @@ def band_stretch(r, beta: float = 0.0):
     dissipation per crack area: h (U0 + A / rho) = h_ref (U0 + A) gives
     rho = r / (1 + beta (1 - r)).
     """
-    return r / (1 + beta * (1 - r)) if beta else r
+    if isinstance(beta, int | float) and not beta:
+        return r
+    return r / (1 + beta * (1 - r))
 
 
 _MEASURES = ("small", "green", "hencky")
@@ -217,16 +222,20 @@ def _ramp_energy(eps0: float, eps1: float) -> float:
 
 
 @functools.cache  # the laws are frozen dataclasses; the axial tail is integrated once
-def onset_energy_fraction(law, stage: GeometricStage | None = None) -> float:
+def onset_energy_fraction(law, stage: GeometricStage | None = None, c: float = 1.0) -> float:
     """Share of a law's dissipation (full damage, r = 1, per unit E) that is the energy
     eps0^2 / 2 stored up to its onset, the share the crack band does not rescale.
 
     ``law``: Matrix, YarnAxialDamage or YarnTransverseDamage. The post-onset energy is
     the area under (1 - omega) eps: closed form for the ramps (15), (20); for (19) the
     drop to eps_N1 plus the stage-3 tail R_1 exp(-R_2 x^q), integrated numerically.
-    ``stage`` (YarnAxialDamage only): the areas are under (1 - omega) s of a geometric
-    triad instead, integrated numerically.
+    ``stage``: the areas are under (1 - omega) s of a geometric triad instead: for
+    YarnAxialDamage s(eps_N), integrated numerically; for YarnTransverseDamage s(c eps_T),
+    with c = eps_N / eps_T (``c``), in closed form.
     """
+    if stage is not None and isinstance(law, YarnTransverseDamage):
+        beta = _staged_transverse_beta(law, stage, c)
+        return beta / (1 + beta)
     if stage is not None:
         return _staged_onset_fraction(law, stage)
     if isinstance(law, Matrix):
@@ -268,10 +277,46 @@ def transverse_strain(eps_M, eps_L):
 
 
 def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool = False,
-                           measure: str = "small"):
-    """Eq. (20): omega_T linear from eps_T0 to eps_Tc."""
+                           measure: str = "small", stage: GeometricStage | None = None,
+                           eps_N=None):
+    """Eq. (20): omega_T linear from eps_T0 to eps_Tc.
+
+    ``stage``, ``eps_N``: a geometric triad's stage and axial strain. Its stress is then
+    mostly its stage's axial stress s(eps_N), so the band maps the triad's strain by the
+    law's ratio eps~_T / eps_T and takes s(eps_N eps~_T / eps_T) / s(eps_N) for the ratio
+    of stresses (eps~_T / eps_T for a linear triad)."""
+    stress, beta = _linear, _beta(law) if total else 0.0
+    if stage is not None and eps_N is not None:
+        c = eps_N / ufl.max_value(eps_T, law.eps_T0)
+
+        def stress(x):
+            return stage.stress(x * c)
+        if total:
+            beta = _staged_transverse_beta(law, stage, c)
     return _in_band(lambda e: _linear_ramp(e, law.eps_T0, law.eps_Tc), eps_T, law.eps_T0, r,
-                    _beta(law) if total else 0.0, measure)
+                    beta, measure, stress)
+
+
+def _staged_transverse_beta(law: YarnTransverseDamage, stage: GeometricStage, c):
+    """U0 / A of the ramp (20) acting on s(c eps_T) (float or UFL in c): with y = c eps_T,
+    U0 is int_0^y0 s and A = int_y0^y1 (y1 - y) / (y1 - y0) s dy, in closed form for the
+    shifted line s = y - a above the switch (y0 below it: the soft stage's k y up to it;
+    y1 below it: the linear law's share)."""
+    if isinstance(c, int | float):
+        def where(cond, a, b):
+            return a if cond else b
+        lt, max_value = float.__lt__, max
+        c = float(c)
+    else:
+        where, lt, max_value = ufl.conditional, ufl.lt, ufl.max_value
+    k, sw = stage.k, stage.eps_sw
+    a = (1 - k) * sw
+    y0 = c * law.eps_T0
+    L = c * (law.eps_Tc - law.eps_T0)
+    onset = where(lt(y0, sw), 0.5 * k * y0**2,
+                  0.5 * k * sw**2 + 0.5 * (y0 - a) ** 2 - 0.5 * (sw - a) ** 2)
+    post = max_value((y0 - a) * L / 2 + L**2 / 6, 1e-12)
+    return where(lt(y0 + L, sw), _beta(law), onset / post)
 
 
 def yarn_damage(omega_N, omega_T):

@@ -37,16 +37,20 @@ class PointResult:
 class PointModel:
     """Compiled Expressions of a model at one point (build once, evaluate often)."""
 
-    def __init__(self, model: TriadComposite):
+    def __init__(self, model: TriadComposite, band: bool = False, measure: str = "small"):
+        """``band``: the damage of a crack band whose ratio h / h_ref is :attr:`band_ratio`
+        (a Constant, 1 to begin with); ``measure``: the strain measure of H (for a band
+        posed on the opening)."""
         self.model = model
         self.mesh = dmesh.create_unit_square(MPI.COMM_SELF, 1, 1)
         self.H = fem.Constant(self.mesh, np.zeros((3, 3), dtype=compat.ScalarType))
+        self.band_ratio = fem.Constant(self.mesh, compat.ScalarType(1.0))
         nh = model.n_history
         self.kappa_old = fem.Constant(self.mesh, np.zeros(max(nh, 1), dtype=compat.ScalarType))
         H = self.H
         if nh:
             kappa = model.history_update(H, self.kappa_old)
-            omega_m, omega_mu = model.damage(kappa)
+            omega_m, omega_mu = model.damage(kappa, self.band_ratio if band else 1.0, measure)
         else:
             kappa, omega_m, omega_mu = None, None, [None] * len(model.triads)
         T = model.stress(H, (omega_m, omega_mu))

@@ -18,17 +18,33 @@ LAWS = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),  # law, onset,
 STAGE = TriadComposite(P).geometric_stage(1)
 LAWS["axial_geometric"] = (functools.partial(dmg.yarn_axial_damage, stage=STAGE),
                            P.yarn_axial_damage.eps_N0, P.yarn_axial_damage)
-BAND_LAWS = ["matrix", "axial", "transverse", "axial_geometric"]
+# and its transverse law, on a path with eps_N = C_T eps_T, on s(C_T eps_T)
+C_T = 2.5
+LAWS["transverse_geometric"] = (
+    lambda e, a, *rest, **kw: dmg.yarn_transverse_damage(e, a, *rest, stage=STAGE,
+                                                         eps_N=C_T * e, **kw),
+    P.yarn_transverse_damage.eps_T0, P.yarn_transverse_damage)
+BAND_LAWS = ["matrix", "axial", "transverse", "axial_geometric", "transverse_geometric"]
 
 
 def undamaged(law, e):
     """The stress the law damages, per unit modulus, by eq. (10) written out in numpy:
-    alpha = 1 - eps_sw / e above eps_sw mixes k e (geometric stiffness) and e."""
-    if law != "axial_geometric":
+    alpha = 1 - eps_sw / e_N above eps_sw mixes k e_N (geometric stiffness) and e_N."""
+    if not law.endswith("geometric"):
         return e
+    e_N = C_T * e if law.startswith("transverse") else e
     sw, k = P.yarn_geometric.eps_sw, STAGE.k
-    alpha = np.where(e < sw, 0.0, 1 - sw / np.maximum(e, sw))
-    return ((1 - alpha) * k + alpha) * e
+    alpha = np.where(e_N < sw, 0.0, 1 - sw / np.maximum(e_N, sw))
+    return ((1 - alpha) * k + alpha) * e_N
+
+
+def onset_fraction(law):
+    arg = LAWS[law][2]
+    if law == "axial_geometric":
+        return dmg.onset_energy_fraction(arg, STAGE)
+    if law == "transverse_geometric":
+        return dmg.onset_energy_fraction(arg, STAGE, C_T)
+    return dmg.onset_energy_fraction(arg)
 
 
 def test_geometric_stage_is_the_triad_s_axial_stress():
@@ -103,7 +119,7 @@ def test_total_band_energy_keeps_the_whole_dissipation_per_crack_area(law):
         assert s[-1] < 1e-9 * s.max()  # broken by the end of the grid
         return np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e))
 
-    frac = dmg.onset_energy_fraction(arg, STAGE if law == "axial_geometric" else None)
+    frac = onset_fraction(law)
     rho = dmg.band_stretch(r, frac / (1 - frac))
     assert rho < r  # more stretched than the post-onset rule
     e_cal = np.linspace(0.0, eps0 + 0.6, 60001)
@@ -149,7 +165,7 @@ def test_total_band_on_the_opening_keeps_the_nominal_work_per_crack_area(law, me
     r = 0.25
     f, eps0, arg = LAWS[law]
     stretch, strain, de_dlam = KINEMATICS[measure]
-    frac = dmg.onset_energy_fraction(arg, STAGE if law == "axial_geometric" else None)
+    frac = onset_fraction(law)
     rho = dmg.band_stretch(r, frac / (1 - frac))
 
     def work(lam, w_of_e):
@@ -169,14 +185,13 @@ def test_total_band_on_the_opening_keeps_the_nominal_work_per_crack_area(law, me
 def test_onset_energy_fraction_is_the_law_s_pre_onset_share(law):
     """onset_energy_fraction against the area under the UFL law's (1 - omega) eps."""
     f, eps0, arg = LAWS[law]
-    e = np.linspace(0.0, eps0 + 0.6, 60001)  # every law is broken by eps0 + 0.6
+    e = np.union1d(np.linspace(0.0, eps0 + 0.6, 60001), [eps0])  # broken by eps0 + 0.6
     s = (1 - scalar_law(f, e, arg)) * undamaged(law, e)
     total = np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e))
     pre = e <= eps0
     onset = np.sum(0.5 * (s[pre][1:] + s[pre][:-1]) * np.diff(e[pre]))
     assert s[-1] < 1e-9 * s.max()
-    stage = STAGE if law == "axial_geometric" else None
-    assert dmg.onset_energy_fraction(arg, stage) == pytest.approx(onset / total, rel=1e-4)
+    assert onset_fraction(law) == pytest.approx(onset / total, rel=1e-4)
 
 
 def test_irreversibility_load_unload_reload():
@@ -198,3 +213,41 @@ def test_irreversibility_load_unload_reload():
     # the history passed on continues the path
     r2 = mp.evaluate(H[10:11], params=params, history=r.kappa[9])
     assert r2.omega_matrix[0] == pytest.approx(peak, rel=1e-12)
+
+
+def _row_work(pm, r, e_end, n):
+    """Work per volume int T_yy dH_yy along H_yy = 0 -> e_end, H_xx = 0, T_zz = 0 (the
+    point's own Newton on H_zz), damage with band ratio r."""
+    pm.band_ratio.value = r
+    kappa, e_zz, T_yy = np.zeros(pm.model.n_history), 0.0, []
+    H_yy = np.linspace(0.0, e_end, n)
+    for e in H_yy:
+        for _ in range(40):
+            H = np.diag([0.0, e, e_zz])
+            out = pm(H, kappa)
+            f = out[8]
+            if abs(f) < 1e-8 * max(abs(out[4]), 1.0):
+                break
+            df = (pm(np.diag([0.0, e, e_zz + 1e-8]), kappa)[8] - f) / 1e-8
+            e_zz -= f / df
+        T_yy.append(out[4])
+        kappa = out[-pm.model.n_history:].copy()
+    T_yy = np.array(T_yy)
+    assert T_yy[-1] < 1e-9 * T_yy.max()  # broken
+    return np.sum(0.5 * (T_yy[1:] + T_yy[:-1]) * np.diff(H_yy))
+
+
+@pytest.mark.parametrize("measure", ["small", "hencky"])
+def test_crack_band_keeps_the_crack_row_s_energy_at_the_material_point(measure):
+    """The composite (every mechanism, the geometric stage on) at a point of the crack
+    row: H_yy grows, H_xx = 0 (the ligament holds it), T_zz = 0 (plane stress). The work
+    per crack area, h x the work per volume to rupture, of rows of h_ref/2 and /4 is
+    within 5% of h_ref's (measured +2.0% and +2.4%; before both yarn laws of the
+    geometric triads mapped their stage's stress, +31% and +58%). The mechanisms share
+    one strain and break in a different order in each band, so this is not exact. In
+    Hencky strain the band is posed on the opening."""
+    model = TriadComposite(P, band_axis="opening" if measure == "hencky" else "strain")
+    pm = mp.PointModel(model, band=True, measure=measure)
+    ref = _row_work(pm, 1.0, 1.7, 2000)
+    for r in (0.5, 0.25):
+        assert r * _row_work(pm, r, 1.2 / r + 0.5, int(2000 / r)) == pytest.approx(ref, rel=0.05)
