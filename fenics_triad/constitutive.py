@@ -10,6 +10,7 @@ vector laid out by :attr:`TriadComposite.history_names`; only the mechanisms the
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import ufl
@@ -189,13 +190,21 @@ class TriadComposite:
             i += K
         omega_T = [None] * K
         if e.yarn_transverse_damage:
-            # a geometric triad's stress follows its axial strain (the history kappa_N)
-            eps_N = [kappa[i - K + k] if e.yarn_axial_damage else None for k in range(K)]
             omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage,
                                                   *band, stage=self.geometric_stage(k),
-                                                  eps_N=eps_N[k])
+                                                  c=self.crack_path_ratio(k))
                        for k in range(K)]
         return omega_m, [dmg.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
+
+    def crack_path_ratio(self, k: int) -> float:
+        """eps_N / eps_T of triad k on the crack band's path: the band opens in y, the
+        ligament holds x, and z contracts as the matrix would, nu / (1 - nu) of the
+        opening strain (measured 0.89-0.96 at the transverse onsets of a crack-row point)."""
+        nu = self.params.matrix.nu
+        H = np.diag([0.0, 1.0, -nu / (1 - nu)])
+        n, m, l = self._frames[k]
+        e_N, e_M, e_L = (float(v @ H @ v) for v in (n, m, l))
+        return max(e_N, 0.0) / max(math.hypot(e_M, e_L), 1e-12)
 
     def geometric_stage(self, k: int) -> dmg.GeometricStage | None:
         """Triad k's axial stress under eq. (10), which its axial damage and crack band act

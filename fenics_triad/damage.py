@@ -278,16 +278,18 @@ def transverse_strain(eps_M, eps_L):
 
 def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool = False,
                            measure: str = "small", stage: GeometricStage | None = None,
-                           eps_N=None):
+                           c: float | None = None):
     """Eq. (20): omega_T linear from eps_T0 to eps_Tc.
 
-    ``stage``, ``eps_N``: a geometric triad's stage and axial strain. Its stress is then
-    mostly its stage's axial stress s(eps_N), so the band maps the triad's strain by the
-    law's ratio eps~_T / eps_T and takes s(eps_N eps~_T / eps_T) / s(eps_N) for the ratio
-    of stresses (eps~_T / eps_T for a linear triad)."""
+    ``stage``, ``c``: a geometric triad's stage, and its axial over its transverse strain
+    on the crack's path. Its stress is then mostly its stage's axial stress s(eps_N), so
+    the band maps the triad's strain by the law's ratio eps~_T / eps_T and takes
+    s(c eps~_T) / s(c eps_T) for the ratio of stresses (eps~_T / eps_T for a linear
+    triad). A constant c keeps omega_T a function of eps_T alone: with the axial history
+    in it, the damage fell as the axial strain grew (the staggered passes then cycled)."""
     stress, beta = _linear, _beta(law) if total else 0.0
-    if stage is not None and eps_N is not None:
-        c = eps_N / ufl.max_value(eps_T, law.eps_T0)
+    if stage is not None and c is not None:
+        c = max(float(c), 1e-6)
 
         def stress(x):
             return stage.stress(x * c)
@@ -299,24 +301,32 @@ def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool 
 
 def _staged_transverse_beta(law: YarnTransverseDamage, stage: GeometricStage, c):
     """U0 / A of the ramp (20) acting on s(c eps_T) (float or UFL in c): with y = c eps_T,
-    U0 is int_0^y0 s and A = int_y0^y1 (y1 - y) / (y1 - y0) s dy, in closed form for the
-    shifted line s = y - a above the switch (y0 below it: the soft stage's k y up to it;
-    y1 below it: the linear law's share)."""
+    U0 = int_0^y0 s and A = int_y0^y1 (y1 - y) / (y1 - y0) s dy, in closed form with s = k y
+    below the switch and y - a above it. Continuous in c (a jump would make the damage
+    jump with the axial history)."""
     if isinstance(c, int | float):
+        c = float(c)
+        lt, min_value, max_value = float.__lt__, min, max
+
         def where(cond, a, b):
             return a if cond else b
-        lt, max_value = float.__lt__, max
-        c = float(c)
     else:
-        where, lt, max_value = ufl.conditional, ufl.lt, ufl.max_value
+        where, lt, min_value, max_value = ufl.conditional, ufl.lt, ufl.min_value, ufl.max_value
     k, sw = stage.k, stage.eps_sw
     a = (1 - k) * sw
-    y0 = c * law.eps_T0
-    L = c * (law.eps_Tc - law.eps_T0)
+    c = max_value(c, 1e-6)
+    y0, y1 = c * law.eps_T0, c * law.eps_Tc
+    ys = min_value(max_value(sw, y0), y1)  # the switch, clamped into [y0, y1]
+
+    def soft(y):  # int (y1 - y) k y dy
+        return k * (y1 * y**2 / 2 - y**3 / 3)
+
+    def stiff(y):  # int (y1 - y) (y - a) dy
+        return -(y**3) / 3 + (y1 + a) * y**2 / 2 - y1 * a * y
+    post = (soft(ys) - soft(y0) + stiff(y1) - stiff(ys)) / (y1 - y0)
     onset = where(lt(y0, sw), 0.5 * k * y0**2,
                   0.5 * k * sw**2 + 0.5 * (y0 - a) ** 2 - 0.5 * (sw - a) ** 2)
-    post = max_value((y0 - a) * L / 2 + L**2 / 6, 1e-12)
-    return where(lt(y0 + L, sw), _beta(law), onset / post)
+    return onset / post
 
 
 def yarn_damage(omega_N, omega_T):

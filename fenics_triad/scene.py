@@ -54,7 +54,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "crack_band": True,  # scale the softening branches by h / h_ref
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
         "band_energy": "total",  # the band keeps per crack area: each law's total | post_onset
-        "band_axis": "strain",  # the band stretches each law along its strain | the opening
+        "band_axis": "opening",  # the band stretches each law along the opening | its strain
     },
     "solver": {
         "scheme": "staggered",  # staggered | implex | implicit

@@ -21,8 +21,8 @@ LAWS["axial_geometric"] = (functools.partial(dmg.yarn_axial_damage, stage=STAGE)
 # and its transverse law, on a path with eps_N = C_T eps_T, on s(C_T eps_T)
 C_T = 2.5
 LAWS["transverse_geometric"] = (
-    lambda e, a, *rest, **kw: dmg.yarn_transverse_damage(e, a, *rest, stage=STAGE,
-                                                         eps_N=C_T * e, **kw),
+    lambda e, a, *rest, **kw: dmg.yarn_transverse_damage(e, a, *rest, stage=STAGE, c=C_T,
+                                                         **kw),
     P.yarn_transverse_damage.eps_T0, P.yarn_transverse_damage)
 BAND_LAWS = ["matrix", "axial", "transverse", "axial_geometric", "transverse_geometric"]
 
