@@ -123,12 +123,16 @@ def test_crack_parallel_compression_runs_to_separation(shared_tmp):
 
 
 def test_rupture_in_cells_wider_than_h_ref_is_measured_and_named(shared_tmp):
-    """Quick scene, 872 kPa: IMPL-EX at damage tolerance 0.2 overshoots, and side cells
+    """Quick scene, 872 kPa: IMPL-EX at damage tolerance 0.3 overshoots, and side cells
     wider than h_ref (8 mm > 4 mm, no band to regularise them) rupture; their snap-back
-    stops the solve, and the stop says so. At the default 0.1 none ruptures there."""
-    bad = run_scene(load_scene(QUICK, ["loading.sigma_xx=872e3", "solver.damage_tolerance=0.2"]),
-                    shared_tmp("coarse_t02"))
-    assert not bad["completed"] and bad["max_omega_matrix_unregularised"] >= 0.999999
+    stops the solve, and the stop says so. At the default 0.1 none ruptures there.
+    (0.2 sufficed before the geometric triads' band laws mapped their stage; it now
+    completes.)"""
+    bad = run_scene(load_scene(QUICK, ["loading.sigma_xx=872e3", "solver.damage_tolerance=0.3"]),
+                    shared_tmp("coarse_t03"))
+    assert not bad["completed"]
+    assert max(bad["max_omega_matrix_unregularised"],
+               bad["max_omega_yarn_unregularised"]) >= 0.999999
     assert "wider than h_ref" in bad["stop_reason"]
     good = run_scene(load_scene(QUICK, ["loading.sigma_xx=872e3"]), shared_tmp("coarse_t01"))
     assert good["completed"], good["stop_reason"]
