@@ -107,8 +107,8 @@ class TriadComposite:
         band_axis: the axis along which the band stretches each law's branch: "strain"
             (the law's own; in Hencky strain a fine band must open by h (e^(eps/rho) - 1)
             before its laws end) or "opening" (the nominal stress against the opening
-            h (lambda - 1), so a fine band opens as far as the calibrated one). The same in
-            small strain; neither is objective to 4x at finite strain (README, crack band).
+            h (lambda - 1), so a fine band opens as far as the calibrated one; the scene's
+            default). The same in small strain (README, crack band).
     """
 
     def __init__(self, params=None, triads: Triads | None = None,
