@@ -242,8 +242,9 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
 @pytest.mark.slow  # two reference runs, about 20 min
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     """Reference scene (band_energy "total"): G_f within 5% when its band, h_ref/4, is
-    refined 2x (measured +0.05%, README, crack band; 4x, h_ref/16, takes over an hour and
-    fails: G_f >= -17.9%)."""
+    refined 2x (measured +0.05% on the code of 2026-12-14, band along the strain; 4x,
+    h_ref/16, took over an hour and failed: G_f >= -17.9%). Not run with today's
+    defaults, whose h_ref/2 -> /4 is -8.7% (README, crack band)."""
     ref = ROOT / "demos" / "gap_test.toml"
     s = [run_scene(load_scene(ref, [f"mesh.band_size={b}"]), tmp_path / f"b{b}", MPI.COMM_SELF)
          for b in (1e-3, 5e-4)]
