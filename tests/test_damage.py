@@ -242,7 +242,7 @@ def test_crack_band_keeps_the_crack_row_s_energy_at_the_material_point(measure):
     """The composite (every mechanism, the geometric stage on) at a point of the crack
     row: H_yy grows, H_xx = 0 (the ligament holds it), T_zz = 0 (plane stress). The work
     per crack area, h x the work per volume to rupture, of rows of h_ref/2 and /4 is
-    within 5% of h_ref's (measured +2.0% and +2.4%; before both yarn laws of the
+    within 5% of h_ref's (measured +2.1% and +2.2%; before both yarn laws of the
     geometric triads mapped their stage's stress, +31% and +58%). The mechanisms share
     one strain and break in a different order in each band, so this is not exact. In
     Hencky strain the band is posed on the opening."""
