@@ -89,6 +89,9 @@ def band_stretch(r, beta: float = 0.0):
 
 
 _MEASURES = ("small", "green", "hencky")
+# a driving strain beyond which every band law is broken: e^30 does not overflow, and the
+# strains of broken cells, which carry nothing, may grow without bound
+_BROKEN_STRAIN = 30.0
 
 
 def _stretch(eps, measure: str):
@@ -131,7 +134,7 @@ def band_strain(eps, eps0: float, rho=1.0, measure: str = "small"):
     if isinstance(rho, int | float) and rho == 1.0:
         return eps
     lam0 = _stretch(float(eps0), measure)
-    lam = _stretch(ufl.max_value(eps, eps0), measure)
+    lam = _stretch(ufl.min_value(ufl.max_value(eps, eps0), _BROKEN_STRAIN), measure)
     e = _strain_of_stretch(lam0 + (lam - lam0) * rho, measure)
     return ufl.conditional(ufl.gt(eps, eps0), e, eps)
 
@@ -180,7 +183,7 @@ def _in_band(law, eps, eps0: float, r, beta: float = 0.0, measure: str = "small"
     if isinstance(r, int | float) and r == 1.0:
         return law(eps)
     e = band_strain(eps, eps0, band_stretch(r, beta), measure)
-    es = ufl.max_value(eps, eps0)
+    es = ufl.min_value(ufl.max_value(eps, eps0), _BROKEN_STRAIN)
     ratio = ufl.conditional(ufl.gt(eps, eps0), stress(e) * _nominal_factor(e, measure)
                             / (stress(es) * _nominal_factor(es, measure)), 1.0)
     return 1 - (1 - law(e)) * ratio

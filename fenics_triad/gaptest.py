@@ -565,6 +565,9 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
             if res.converged:
                 p.update()
                 err = err_pred = p.implex_error()
+                if not math.isfinite(err_pred):  # NaN/Inf damage: a failed step
+                    res.converged, res.reason = False, "NaN/Inf damage"
+            if res.converged:
                 # the predictor's error keeps the step (and the curve's sampling) small
                 # where damage grows; accepted when halving the step no longer reduces it
                 # (an unstable jump that no step resolves; the curve shows it)
