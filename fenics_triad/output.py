@@ -9,6 +9,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import signal
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -106,9 +108,23 @@ class ResultWriter:
             self._fh.flush()
 
     def fields(self, time: float) -> None:
-        """Write displacement and DG0 cell averages at ``time`` (the step number)."""
+        """Write displacement and DG0 cell averages at ``time`` (the step number).
+
+        SIGINT and SIGTERM wait until the frame is written: a frame cut in the middle and
+        written again at the end makes HDF5 refuse the second one (Debian 13)."""
         if self.xdmf is None or self.last_written == time:
             return
+        signals = {signal.SIGINT, signal.SIGTERM}
+        main = threading.current_thread() is threading.main_thread()
+        if main:
+            signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+        try:
+            self._write_frame(time)
+        finally:
+            if main:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, signals)
+
+    def _write_frame(self, time: float) -> None:
         avg = self.p.cell_averages()
         for k, f in enumerate(self._dg0):
             f.x.array[self._dg0_dofs] = avg[:, k]
