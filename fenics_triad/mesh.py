@@ -5,7 +5,9 @@ length C0 and width w_n along x at its centre. Cells have size ``band_size`` in 
 |y| < band_height/2 and grade to ``far_size`` outside it. In the band the two ligaments
 (from one cell beyond the notch tips to the sides) are structured: rows of right
 triangles, with one row of height ``band_size`` centred on the crack line y = 0, so a
-straight crack localises in a band of exactly that width whatever the refinement. The
+straight crack localises in a band of exactly that width whatever the refinement. Their
+length along x is ``band_size`` too, unless ``band_cell_length`` sets it apart (to refine
+the ligament at a fixed crack-band width). The
 rest (around the slot, and outside the band) is unstructured. Facet tags are the
 constants below; the clip edges (LEFT, RIGHT) carry the sigma_xx traction, SIDE_FREE is
 the rest of the sides.
@@ -50,13 +52,18 @@ def band_levels(band_size, band_height, side_levels=()):
 
 def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_width=0.5e-3,
                          far_size=4e-3, band_size=1e-3, band_height=8e-3, clip_extent=1.0,
-                         clip_gap=0.0):
-    """Build the specimen in the current gmsh model (2D, triangles) and mesh it."""
+                         clip_gap=0.0, band_cell_length=0.0):
+    """Build the specimen in the current gmsh model (2D, triangles) and mesh it.
+
+    The band's cells are ``band_size`` high and ``band_cell_length`` long along x
+    (0 = ``band_size``): the crack band's width and the ligament's resolution apart.
+    """
     import gmsh
 
     geo = gmsh.model.geo
     W, L, c, w = width / 2, height / 2, notch_length / 2, notch_width / 2
     s, b = band_size, band_height / 2
+    a = band_cell_length or s
     x0 = c + s  # the structured ligaments start one cell beyond the notch tips
     sides = _side_levels(L, clip_extent, clip_gap, b)
     rows = band_levels(s, band_height, sides)
@@ -80,8 +87,8 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
     def chain(xy):  # the lines through a list of points
         return [line(p, q) for p, q in zip(xy, xy[1:])]
 
-    def divisions(length):
-        return max(1, round(length / s))
+    def divisions(length, size):
+        return max(1, round(length / size))
 
     surfaces, structured = [], []
     for sign in (1, -1):  # the right and the left ligament
@@ -89,7 +96,7 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
             corners = [(sign * x0, y_lo), (sign * W, y_lo), (sign * W, y_hi), (sign * x0, y_hi)]
             loop = chain(corners + corners[:1])
             for k, ln in enumerate(loop):  # horizontal, vertical, horizontal, vertical
-                n = divisions(W - x0) if k % 2 == 0 else divisions(y_hi - y_lo)
+                n = divisions(W - x0, a) if k % 2 == 0 else divisions(y_hi - y_lo, s)
                 geo.mesh.setTransfiniteCurve(abs(ln), n + 1)
             surf = geo.addPlaneSurface([geo.addCurveLoop(loop)])
             structured.append((surf, [point(*p) for p in corners]))
@@ -122,7 +129,7 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
             gmsh.model.addPhysicalGroup(1, tags, tag)
     f = gmsh.model.mesh.field
     box = f.add("Box")
-    f.setNumber(box, "VIn", band_size)
+    f.setNumber(box, "VIn", min(s, a))
     f.setNumber(box, "VOut", far_size)
     for k, v in (("XMin", -W - 1), ("XMax", W + 1), ("YMin", -b), ("YMax", b),
                  ("Thickness", band_height)):
@@ -157,7 +164,7 @@ def gap_test_mesh(scene: dict, comm=MPI.COMM_WORLD):
         else:
             build_gap_test_model(g["width"], g["height"], g["notch_length"], g["notch_width"],
                                  m["far_size"], m["band_size"], m["band_height"],
-                                 g["clip_extent"], g["clip_gap"])
+                                 g["clip_extent"], g["clip_gap"], m["band_cell_length"])
     else:
         error = None
     error = comm.bcast(error, root=rank)

@@ -33,6 +33,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "far_size": 4.0e-3,  # m
         "band_size": 1.0e-3,  # m, cell size in the band, = the height of its crack row
         "band_height": 8.0e-3,  # m, height of the refined band around y = 0
+        "band_cell_length": 0.0,  # m, band cells' length along the crack; 0 = band_size
     },
     "loading": {
         "sigma_xx": 0.0,  # Pa, crack-parallel dead-load stress on the clip edges
@@ -170,6 +171,9 @@ def _check(s: dict, source: str) -> None:
                          "end on a row boundary of the band, outside its crack row)", source)
     if m["band_size"] > m["far_size"]:
         raise InputError("mesh.band_size", "must not exceed mesh.far_size", source)
+    if not 0 <= m["band_cell_length"] <= m["far_size"]:
+        raise InputError("mesh.band_cell_length", "must be in [0, mesh.far_size] (0 = "
+                         "mesh.band_size)", source)
     sol = s["solver"]
     if not sol["min_step"] <= sol["initial_step"] <= sol["max_step"]:
         raise InputError("solver.initial_step", "need min_step <= initial_step <= max_step",

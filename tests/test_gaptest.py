@@ -154,6 +154,7 @@ BAD = [
     ("[solver]\nrtol = 0\n", "solver.rtol"),
     ("[geometry]\nclip_gap = 5.0e-4\n", "geometry.clip_gap"),  # clip end inside the crack row
     ("[mesh]\nband_size = 4.0e-3\nband_height = 3.0e-3\n", "mesh.band_size"),
+    ("[mesh]\nband_cell_length = -1.0e-3\n", "mesh.band_cell_length"),
 ]
 
 

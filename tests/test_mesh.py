@@ -19,9 +19,11 @@ SCENE = {"geometry": {"clip_gap": 8e-3, "clip_extent": 0.6},
          "mesh": {"band_size": 1e-3, "far_size": 5e-3}}
 
 
-@pytest.fixture(scope="module")
-def specimen():
-    scene = validate_scene(SCENE)
+@pytest.fixture(scope="module", params=[0.0, 0.5e-3], ids=["square", "half-length"])
+def specimen(request):
+    """The specimen with square band cells, and with cells half as long along the crack."""
+    data = {**SCENE, "mesh": {**SCENE["mesh"], "band_cell_length": request.param}}
+    scene = validate_scene(data)
     msh, facets = gap_test_mesh(scene)
     return scene, msh, facets
 
@@ -45,9 +47,11 @@ def test_areas_and_boundary_lengths(specimen):
 
 def test_crack_row_is_one_structured_row_of_band_size(specimen):
     """Beyond the notch tips, cells whose centroid lies in |y| < s/2 are exactly one
-    row of height s (right triangles with legs s), across the whole ligament."""
+    row of height s (right triangles with legs s and a, the cell length along the
+    crack), across the whole ligament."""
     scene, msh, _ = specimen
     s, W = scene["mesh"]["band_size"], scene["geometry"]["width"]
+    a = scene["mesh"]["band_cell_length"] or s
     x0 = scene["geometry"]["notch_length"] / 2 + s  # where the structured ligament starts
     n = msh.topology.index_map(2).size_local
     nodes = compat.cell_nodes(msh)[:n]
@@ -55,7 +59,7 @@ def test_crack_row_is_one_structured_row_of_band_size(specimen):
     row = (np.abs(centre[:, 1]) < s / 2) & (np.abs(centre[:, 0]) > x0)
     dy = np.ptp(nodes[row, :, 1], axis=1)
     dx = np.ptp(nodes[row, :, 0], axis=1)
-    assert np.allclose(dy, s, rtol=1e-9) and np.allclose(dx, s, rtol=1e-9)
+    assert np.allclose(dy, s, rtol=1e-9) and np.allclose(dx, a, rtol=1e-9)
     area = MPI.COMM_WORLD.allreduce(float(0.5 * (dx * dy).sum()), op=MPI.SUM)
     assert area == pytest.approx(2 * (W / 2 - x0) * s, rel=1e-9)  # the row fills both ligaments
 
