@@ -20,7 +20,7 @@ from . import compat
 from .constitutive import Effects, TriadComposite
 from .knit import Triads
 
-__all__ = ["PointResult", "PointModel", "evaluate"]
+__all__ = ["PointModel", "PointResult", "crack_row_work", "evaluate"]
 
 
 @dataclasses.dataclass
@@ -157,3 +157,36 @@ def uniaxial_stress_path(strains, axis: int = 0, **kwargs) -> PointResult:
         omega_yarn=np.stack([r.omega_yarn[0] for _, r in rows]),
         history=history, kappa=np.stack([r.kappa[0] for _, r in rows]),
     ), np.stack([H for H, _ in rows])
+
+
+def crack_row_work(pm: PointModel, band_ratio: float, e_end: float, n: int,
+                   shear: float = 0.0) -> float:
+    """Work per volume to rupture at a point of the gap test's crack row.
+
+    H_yy grows from 0 to ``e_end`` in ``n`` steps, H_xx = 0 (the ligament holds it),
+    H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, README's mesh), T_zz = 0 (plane
+    stress, solved by Newton on H_zz); damage is that of a band h / h_ref =
+    ``band_ratio`` (``pm`` built with ``band=True``). Returns int T : dH (trapezoid).
+    Raises RuntimeError if the point is not broken at the end.
+    """
+    pm.band_ratio.value = band_ratio
+    kappa = np.zeros(pm.model.n_history)
+    e_zz, work, peak = 0.0, 0.0, 0.0
+    H_old, T_old = np.zeros((3, 3)), np.zeros((3, 3))
+    for e in np.linspace(0.0, e_end, n):
+        g = 0.5 * shear * e
+        for _ in range(40):
+            H = np.array([[0.0, g, 0.0], [g, e, 0.0], [0.0, 0.0, e_zz]])
+            out = pm(H, kappa)
+            if abs(out[8]) < 1e-8 * max(abs(out[4]), 1.0):
+                break
+            H[2, 2] += 1e-8
+            e_zz -= out[8] / ((pm(H, kappa)[8] - out[8]) / 1e-8)
+        T = out[:9].reshape(3, 3)
+        work += 0.5 * float(np.sum((T + T_old) * (H - H_old)))
+        H_old, T_old, peak = H, T, max(peak, T[1, 1])
+        kappa = out[-pm.model.n_history:].copy()
+    if T[1, 1] > 1e-9 * peak:
+        raise RuntimeError(f"crack_row_work: not broken at H_yy = {e_end} "
+                           f"(T_yy = {T[1, 1]:.3g} Pa of {peak:.3g})")
+    return work

@@ -215,28 +215,6 @@ def test_irreversibility_load_unload_reload():
     assert r2.omega_matrix[0] == pytest.approx(peak, rel=1e-12)
 
 
-def _row_work(pm, r, e_end, n):
-    """Work per volume int T_yy dH_yy along H_yy = 0 -> e_end, H_xx = 0, T_zz = 0 (the
-    point's own Newton on H_zz), damage with band ratio r."""
-    pm.band_ratio.value = r
-    kappa, e_zz, T_yy = np.zeros(pm.model.n_history), 0.0, []
-    H_yy = np.linspace(0.0, e_end, n)
-    for e in H_yy:
-        for _ in range(40):
-            H = np.diag([0.0, e, e_zz])
-            out = pm(H, kappa)
-            f = out[8]
-            if abs(f) < 1e-8 * max(abs(out[4]), 1.0):
-                break
-            df = (pm(np.diag([0.0, e, e_zz + 1e-8]), kappa)[8] - f) / 1e-8
-            e_zz -= f / df
-        T_yy.append(out[4])
-        kappa = out[-pm.model.n_history:].copy()
-    T_yy = np.array(T_yy)
-    assert T_yy[-1] < 1e-9 * T_yy.max()  # broken
-    return np.sum(0.5 * (T_yy[1:] + T_yy[:-1]) * np.diff(H_yy))
-
-
 @pytest.mark.parametrize("measure", ["small", "hencky"])
 def test_crack_band_keeps_the_crack_row_s_energy_at_the_material_point(measure):
     """The composite (every mechanism, the geometric stage on) at a point of the crack
@@ -248,6 +226,18 @@ def test_crack_band_keeps_the_crack_row_s_energy_at_the_material_point(measure):
     Hencky strain the band is posed on the opening."""
     model = TriadComposite(P, band_axis="opening" if measure == "hencky" else "strain")
     pm = mp.PointModel(model, band=True, measure=measure)
-    ref = _row_work(pm, 1.0, 1.7, 2000)
+    ref = mp.crack_row_work(pm, 1.0, 1.7, 2000)
     for r in (0.5, 0.25):
-        assert r * _row_work(pm, r, 1.2 / r + 0.5, int(2000 / r)) == pytest.approx(ref, rel=0.05)
+        assert r * mp.crack_row_work(pm, r, 1.2 / r + 0.5, int(2000 / r)) == \
+            pytest.approx(ref, rel=0.05)
+
+
+def test_crack_row_shear_is_mirror_symmetric_and_adds_work():
+    """The plain-jersey stitch is mirror symmetric in x, so the crack-row point's work to
+    rupture is the same under a shear +gamma and -gamma (the two triangles of a P1 row,
+    README's mesh), and a shear breaks more: at h_ref/2 with gamma = 0.4 H_yy, as
+    measured near the peak, the work is 5.7% above the unsheared one's (measured)."""
+    pm = mp.PointModel(TriadComposite(P, band_axis="opening"), band=True, measure="hencky")
+    w0, wp, wm = (mp.crack_row_work(pm, 0.5, 2.9, 4000, shear) for shear in (0.0, 0.4, -0.4))
+    assert wp == pytest.approx(wm, rel=1e-9)
+    assert wp > 1.03 * w0
