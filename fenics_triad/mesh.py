@@ -52,11 +52,13 @@ def band_levels(band_size, band_height, side_levels=()):
 
 def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_width=0.5e-3,
                          far_size=4e-3, band_size=1e-3, band_height=8e-3, clip_extent=1.0,
-                         clip_gap=0.0, band_cell_length=0.0):
+                         clip_gap=0.0, band_cell_length=0.0, notch_size=0.0):
     """Build the specimen in the current gmsh model (2D, triangles) and mesh it.
 
     The band's cells are ``band_size`` high and ``band_cell_length`` long along x
     (0 = ``band_size``): the crack band's width and the ligament's resolution apart.
+    The unstructured cells around the slot have size ``notch_size`` (0 = the smaller of
+    the two), which sets how the slot's corners at the notch tips are resolved.
     """
     import gmsh
 
@@ -129,7 +131,7 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
             gmsh.model.addPhysicalGroup(1, tags, tag)
     f = gmsh.model.mesh.field
     box = f.add("Box")
-    f.setNumber(box, "VIn", min(s, a))
+    f.setNumber(box, "VIn", notch_size or min(s, a))
     f.setNumber(box, "VOut", far_size)
     for k, v in (("XMin", -W - 1), ("XMax", W + 1), ("YMin", -b), ("YMax", b),
                  ("Thickness", band_height)):
@@ -164,7 +166,8 @@ def gap_test_mesh(scene: dict, comm=MPI.COMM_WORLD):
         else:
             build_gap_test_model(g["width"], g["height"], g["notch_length"], g["notch_width"],
                                  m["far_size"], m["band_size"], m["band_height"],
-                                 g["clip_extent"], g["clip_gap"], m["band_cell_length"])
+                                 g["clip_extent"], g["clip_gap"], m["band_cell_length"],
+                                 m["notch_size"])
     else:
         error = None
     error = comm.bcast(error, root=rank)

@@ -34,6 +34,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "band_size": 1.0e-3,  # m, cell size in the band, = the height of its crack row
         "band_height": 8.0e-3,  # m, height of the refined band around y = 0
         "band_cell_length": 0.0,  # m, band cells' length along the crack; 0 = band_size
+        "notch_size": 0.0,  # m, cell size around the slot; 0 = the band cells' smaller side
     },
     "loading": {
         "sigma_xx": 0.0,  # Pa, crack-parallel dead-load stress on the clip edges
@@ -174,6 +175,9 @@ def _check(s: dict, source: str) -> None:
     if not 0 <= m["band_cell_length"] <= m["far_size"]:
         raise InputError("mesh.band_cell_length", "must be in [0, mesh.far_size] (0 = "
                          "mesh.band_size)", source)
+    if not 0 <= m["notch_size"] <= m["far_size"]:
+        raise InputError("mesh.notch_size", "must be in [0, mesh.far_size] (0 = the band "
+                         "cells' smaller side)", source)
     sol = s["solver"]
     if not sol["min_step"] <= sol["initial_step"] <= sol["max_step"]:
         raise InputError("solver.initial_step", "need min_step <= initial_step <= max_step",

@@ -155,6 +155,7 @@ BAD = [
     ("[geometry]\nclip_gap = 5.0e-4\n", "geometry.clip_gap"),  # clip end inside the crack row
     ("[mesh]\nband_size = 4.0e-3\nband_height = 3.0e-3\n", "mesh.band_size"),
     ("[mesh]\nband_cell_length = -1.0e-3\n", "mesh.band_cell_length"),
+    ("[mesh]\nnotch_size = 1.0\n", "mesh.notch_size"),
 ]
 
 

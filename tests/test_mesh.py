@@ -75,3 +75,15 @@ def test_band_ratio_is_the_row_height_over_h_ref(specimen):
     assert np.allclose(values[row & (np.abs(centre[:, 0]) > 0.5 * scene["geometry"]["notch_length"]
                                      + s)], s / h_ref, rtol=1e-9)
     assert np.all(values <= 1.0) and h_band > s  # far cells exceed h_ref and are capped
+
+
+@pytest.mark.parametrize("notch_size", [5e-4, 1e-3])
+def test_notch_size_sets_the_cells_along_the_slot(notch_size):
+    """The slot's faces (2 (C0 + w_n) long) are cut into facets of about notch_size."""
+    scene = validate_scene({**SCENE, "mesh": {**SCENE["mesh"], "notch_size": notch_size}})
+    msh, facets = gap_test_mesh(scene)
+    g = scene["geometry"]
+    n = MPI.COMM_WORLD.allreduce(int(np.sum(facets.values[facets.indices < msh.topology.index_map(
+        1).size_local] == NOTCH)), op=MPI.SUM)
+    expected = 2 * (g["notch_length"] + g["notch_width"]) / notch_size
+    assert n == pytest.approx(expected, rel=0.1)  # measured 66 of 66, 34 of 33
