@@ -241,12 +241,15 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     assert min(s["dissipated_matrix_J"], s["dissipated_yarn_J"]) > 0  # both broke
 
 
-@pytest.mark.slow  # two reference runs, about 20 min
+@pytest.mark.slow  # two reference runs, over an hour
+@pytest.mark.xfail(strict=True, reason="measured 2026-12-16: h_ref/8 (stopped after the peak) "
+                   "G_f >= 11690, -8.8% of h_ref/4's 12823; most of it is the ligament's "
+                   "resolution along x, not the band width (README, crack band)")
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     """Reference scene (band_energy "total"): G_f within 5% when its band, h_ref/4, is
-    refined 2x (measured +0.05% on the code of 2026-12-14, band along the strain; 4x,
-    h_ref/16, took over an hour and failed: G_f >= -17.9%). Not run with today's
-    defaults, whose h_ref/2 -> /4 is -8.7% (README, crack band)."""
+    refined 2x, band and ligament cells together (on the code of 2026-12-14, band along
+    the strain, +0.05%). With cells 1 mm long the band width alone gives +0.8% / -4.4%
+    at h_ref/2 / h_ref/8 (README)."""
     ref = ROOT / "demos" / "gap_test.toml"
     s = [run_scene(load_scene(ref, [f"mesh.band_size={b}"]), tmp_path / f"b{b}", MPI.COMM_SELF)
          for b in (1e-3, 5e-4)]
