@@ -94,6 +94,11 @@ _MEASURES = ("small", "green", "hencky")
 _BROKEN_STRAIN = 30.0
 
 
+def _post_onset(eps, eps0: float):
+    # eps held in [eps0, _BROKEN_STRAIN]: the band's branch is mapped only past the onset
+    return ufl.min_value(ufl.max_value(eps, eps0), _BROKEN_STRAIN)
+
+
 def _stretch(eps, measure: str):
     # the stretch lambda whose strain along the opening is eps (uniaxial)
     if measure == "hencky":
@@ -134,7 +139,7 @@ def band_strain(eps, eps0: float, rho=1.0, measure: str = "small"):
     if isinstance(rho, int | float) and rho == 1.0:
         return eps
     lam0 = _stretch(float(eps0), measure)
-    lam = _stretch(ufl.min_value(ufl.max_value(eps, eps0), _BROKEN_STRAIN), measure)
+    lam = _stretch(_post_onset(eps, eps0), measure)
     e = _strain_of_stretch(lam0 + (lam - lam0) * rho, measure)
     return ufl.conditional(ufl.gt(eps, eps0), e, eps)
 
@@ -183,7 +188,7 @@ def _in_band(law, eps, eps0: float, r, beta: float = 0.0, measure: str = "small"
     if isinstance(r, int | float) and r == 1.0:
         return law(eps)
     e = band_strain(eps, eps0, band_stretch(r, beta), measure)
-    es = ufl.min_value(ufl.max_value(eps, eps0), _BROKEN_STRAIN)
+    es = _post_onset(eps, eps0)
     ratio = ufl.conditional(ufl.gt(eps, eps0), stress(e) * _nominal_factor(e, measure)
                             / (stress(es) * _nominal_factor(es, measure)), 1.0)
     return 1 - (1 - law(e)) * ratio
