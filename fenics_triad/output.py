@@ -6,6 +6,7 @@ keeps every converged step.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -20,7 +21,7 @@ from dolfinx.io import XDMFFile
 from . import compat
 from .errors import InputError
 
-__all__ = ["CURVE_COLUMNS", "ResultWriter", "prepare_directory"]
+__all__ = ["CURVE_COLUMNS", "ResultWriter", "prepare_directory", "signals_deferred"]
 
 CURVE_COLUMNS = [
     "step", "phase", "displacement_m", "force_N", "crack_opening_m", "sigma_xx_Pa",
@@ -28,6 +29,33 @@ CURVE_COLUMNS = [
     "work_path_J", "external_work_J", "stored_energy_J", "dissipated_J", "implex_error",
     "staggers", "unstable_jump", "wall_s",
 ]
+
+
+@contextlib.contextmanager
+def signals_deferred(signums=(signal.SIGINT, signal.SIGTERM)):
+    """Hold ``signums`` until the block ends, then hand them to the handlers set before.
+
+    A thread's signal mask is not enough: the OS gives a process's signal to any thread
+    that does not block it (MPI's and BLAS's threads), and Python then runs its handler
+    in the main thread at once, between two writes of a frame (seen on Debian 12 and 13).
+    Off the main thread (where no handler can be set) the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending = []
+    before = {n: signal.signal(n, lambda num, _frame: pending.append(num)) for n in signums}
+    try:
+        yield
+    finally:
+        for n, handler in before.items():
+            signal.signal(n, handler)
+        for n in dict.fromkeys(pending):  # each signal once, in the order they came
+            handler = before[n]
+            if callable(handler):
+                handler(n, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(n)
 
 
 def prepare_directory(path, comm, keep: bool = False) -> Path:
@@ -111,18 +139,11 @@ class ResultWriter:
         """Write displacement and DG0 cell averages at ``time`` (the step number).
 
         SIGINT and SIGTERM wait until the frame is written: a frame cut in the middle and
-        written again at the end makes HDF5 refuse the second one (Debian 13)."""
+        written again at the end makes HDF5 refuse the second one."""
         if self.xdmf is None or self.last_written == time:
             return
-        signals = {signal.SIGINT, signal.SIGTERM}
-        main = threading.current_thread() is threading.main_thread()
-        if main:
-            signal.pthread_sigmask(signal.SIG_BLOCK, signals)
-        try:
+        with signals_deferred():
             self._write_frame(time)
-        finally:
-            if main:
-                signal.pthread_sigmask(signal.SIG_UNBLOCK, signals)
 
     def _write_frame(self, time: float) -> None:
         avg = self.p.cell_averages()

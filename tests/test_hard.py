@@ -218,6 +218,51 @@ def test_sigterm_keeps_every_converged_step(tmp_path):
     assert {float(k) for k in range(1, summary["n_steps"] + 1)} <= times
 
 
+@pytest.mark.serial
+def test_a_signal_from_another_thread_waits_for_the_frame():
+    """A SIGTERM that the OS hands to another thread (as MPI's threads take it) runs its
+    handler after the frame's block, not inside it; SIGINT raises KeyboardInterrupt
+    after it, and the handlers are those of before."""
+    import signal
+    import threading
+
+    from fenics_triad.output import signals_deferred
+
+    def killer(n):
+        """A thread started before the block (so it does not block n, like MPI's):
+        calling the result sends n from it and waits until it is sent."""
+        go, sent = threading.Event(), threading.Event()
+
+        def run():
+            go.wait()
+            os.kill(os.getpid(), n)
+            sent.set()
+        threading.Thread(target=run, daemon=True).start()
+        return lambda: (go.set(), sent.wait(10))
+
+    seen = []
+    handler = lambda *_: seen.append("handler")  # noqa: E731
+    before = signal.signal(signal.SIGTERM, handler)
+    try:
+        kill = killer(signal.SIGTERM)
+        with signals_deferred():
+            kill()
+            sum(range(10**6))  # bytecodes, at which Python runs a pending handler
+            seen.append("end of frame")
+        assert seen == ["end of frame", "handler"]
+        assert signal.getsignal(signal.SIGTERM) is handler
+        kill = killer(signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt):
+            with signals_deferred():
+                kill()
+                sum(range(10**6))
+                seen.append("end of second frame")
+        assert seen[-1] == "end of second frame"
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
 def _box_uniaxial(measure, nu):
     """A 3D P1 box in uniaxial stress (symmetry planes x = 0, y = 0, z = 0; top pulled)."""
     from dolfinx import mesh as dmesh
