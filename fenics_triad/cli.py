@@ -192,6 +192,9 @@ def main(argv=None) -> int:
     except SolverStopped as e:
         print(f"fenics-triad: solver stopped: {e}", file=sys.stderr)
         return 3
+    except KeyboardInterrupt:  # before the first step, or a second signal while closing
+        print("fenics-triad: interrupted", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from .constitutive import Effects, TriadComposite
 from .errors import InputError, SolverStopped
 from .knit import plain_jersey
 from .mesh import BOTTOM, LEFT, RIGHT, TOP, gap_test_mesh
-from .output import ResultWriter, prepare_directory
+from .output import ResultWriter, prepare_directory, signals_deferred
 from .parameters import load_parameters
 from .problem import TriadProblem, cell_widths, crack_band_ratio
 from .solver import BorderedNewton
@@ -424,12 +424,13 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     except KeyboardInterrupt:
         reason = "interrupted"
     finally:
-        if rows:
-            writer.fields(float(state["step"]))
-        result = summary(completed, reason)
-        writer.summary(result)
-        writer.close()
-        s.destroy()
+        with signals_deferred():  # a second Ctrl-C or SIGTERM waits until the files close
+            if rows:
+                writer.fields(float(state["step"]))
+            result = summary(completed, reason)
+            writer.summary(result)
+            writer.close()
+            s.destroy()
     return result
 
 

@@ -251,6 +251,15 @@ def test_a_signal_from_another_thread_waits_for_the_frame():
             seen.append("end of frame")
         assert seen == ["end of frame", "handler"]
         assert signal.getsignal(signal.SIGTERM) is handler
+        kill = killer(signal.SIGTERM)
+        with signals_deferred():  # nested (a frame inside the closing block)
+            with signals_deferred():
+                kill()
+                sum(range(10**6))
+            seen.append("inner end")
+            sum(range(10**6))
+            seen.append("outer end")
+        assert seen[2:] == ["inner end", "outer end", "handler"]
         kill = killer(signal.SIGINT)
         with pytest.raises(KeyboardInterrupt):
             with signals_deferred():
