@@ -243,6 +243,9 @@ def test_a_signal_from_another_thread_waits_for_the_frame():
     seen = []
     handler = lambda *_: seen.append("handler")  # noqa: E731
     before = signal.signal(signal.SIGTERM, handler)
+    # Python's own SIGINT handler: a shell's background job starts with SIGINT ignored,
+    # and the block then (rightly) ignores it too
+    before_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         kill = killer(signal.SIGTERM)
         with signals_deferred():
@@ -270,6 +273,7 @@ def test_a_signal_from_another_thread_waits_for_the_frame():
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGTERM, before)
+        signal.signal(signal.SIGINT, before_int)
 
 
 def _box_uniaxial(measure, nu):
