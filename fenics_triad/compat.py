@@ -6,7 +6,10 @@ and no other module branches on the dolfinx version.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import threading
 
 import numpy as np
 import ufl
@@ -174,6 +177,23 @@ def cell_nodes(msh) -> np.ndarray:
     if hasattr(dm, "array"):  # 0.5.2: an AdjacencyList
         dm = dm.array.reshape(-1, dm.offsets[1] - dm.offsets[0])
     return msh.geometry.x[np.asarray(dm)]
+
+
+@contextlib.contextmanager
+def sigint_kept():
+    """Put the SIGINT handler back after using gmsh in the block.
+
+    gmsh 4.8 (Debian 12) sets SIGINT to SIG_DFL when imported and 4.13 (Debian 13) in
+    ``initialize``; only ``finalize`` restores it, on the rank that meshes. The other
+    ranks would then die at Ctrl-C with their files open.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    before = signal.getsignal(signal.SIGINT) if main else None
+    try:
+        yield
+    finally:
+        if before is not None:
+            signal.signal(signal.SIGINT, before)
 
 
 def model_to_mesh(model, comm, rank: int, gdim: int):

@@ -145,6 +145,11 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
 
 def gap_test_mesh(scene: dict, comm=MPI.COMM_WORLD):
     """Return (mesh, facet_tags) of the scene's specimen: generated, or read from mesh.file."""
+    with compat.sigint_kept():  # gmsh's SIGINT handler, on every rank
+        return _gap_test_mesh(scene, comm)
+
+
+def _gap_test_mesh(scene: dict, comm):
     import gmsh
 
     g, m = scene["geometry"], scene["mesh"]

@@ -87,3 +87,29 @@ def test_notch_size_sets_the_cells_along_the_slot(notch_size):
         1).size_local] == NOTCH)), op=MPI.SUM)
     expected = 2 * (g["notch_length"] + g["notch_width"]) / notch_size
     assert n == pytest.approx(expected, rel=0.1)  # measured 66 of 66, 34 of 33
+
+
+def test_meshing_keeps_the_sigint_handler_on_every_rank():
+    """gmsh sets SIGINT to SIG_DFL (at import in 4.8, in initialize in 4.13) and only the
+    meshing rank's finalize restores it: the others would die at Ctrl-C."""
+    import signal
+
+    before = signal.getsignal(signal.SIGINT)
+    gap_test_mesh(validate_scene(SCENE))
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+@pytest.mark.serial
+def test_sigint_kept_undoes_what_gmsh_does():
+    """In a fresh process, as on a rank that never finalises gmsh: without the block
+    gmsh leaves SIGINT at SIG_DFL (so the check can fail), with it Python's handler."""
+    import subprocess
+    import sys
+
+    script = ("import contextlib, signal\nfrom fenics_triad import compat\n"
+              "with ({}):\n    import gmsh\n    gmsh.initialize()\n"
+              "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)")
+    out = [subprocess.run([sys.executable, "-c", script.format(block)], capture_output=True,
+                          text=True, timeout=120).stdout.split()[-1]
+           for block in ("contextlib.nullcontext()", "compat.sigint_kept()")]
+    assert out == ["False", "True"]
