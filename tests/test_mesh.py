@@ -106,7 +106,9 @@ def test_sigint_kept_undoes_what_gmsh_does():
     import subprocess
     import sys
 
+    # Python's own handler first: a shell's background job starts with SIGINT ignored
     script = ("import contextlib, signal\nfrom fenics_triad import compat\n"
+              "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
               "with ({}):\n    import gmsh\n    gmsh.initialize()\n"
               "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)")
     out = [subprocess.run([sys.executable, "-c", script.format(block)], capture_output=True,
