@@ -203,8 +203,11 @@ class TriadProblem:
         self._output_expr = self._build_output_expr()
         F2 = self.F
         detF = F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0] if self.plane else ufl.det(F2)
-        self._jacobian_expr = compat.expression(self._where_intact(detF, lambda: 1.0),
-                                                self.q_points)
+        # det F alone: which points are broken is known from the history (min_jacobian),
+        # and the damage laws in this kernel made it most of a Newton iteration's cost
+        self._jacobian_expr = compat.expression(detF, self.q_points)
+        self._damage_cap = damage_cap
+        self._damage_memo = []
 
     def _where_intact(self, value, broken_value):
         """value at intact points, broken_value() at broken ones (no switch: value)."""
@@ -236,9 +239,18 @@ class TriadProblem:
             self.kappa_new[self._q_index.ravel()] = vals.ravel()
 
     def damage_values(self, kappa: np.ndarray) -> np.ndarray:
-        """Damage (omega_m, omega_mu...) at every local quadrature point for a history array."""
+        """Damage (omega_m, omega_mu...) at every local quadrature point for a history array
+        (read-only: the last two are kept)."""
+        # a staggered pass asks for the same two histories several times (the trial's, then
+        # the implicit one, which the next pass makes the trial's)
+        for k, omega in self._damage_memo:
+            if np.array_equal(k, kappa):
+                return omega
         self._kappa_eval.x.array[:] = kappa
-        return self._eval(self._damage_expr)
+        omega = self._eval(self._damage_expr)
+        omega.flags.writeable = False
+        self._damage_memo = [(np.array(kappa), omega)] + self._damage_memo[:1]
+        return omega
 
     def implex_error(self) -> float:
         """Largest |omega(kappa_implicit) - omega(kappa_trial)| over all points.
@@ -304,8 +316,12 @@ class TriadProblem:
         return self.mesh.comm.allreduce(float(cells.sum()), op=MPI.SUM)
 
     def min_jacobian(self) -> float:
-        """Smallest in-plane (2D) or full (3D) det F over all quadrature points."""
+        """Smallest in-plane (2D) or full (3D) det F over the quadrature points that are not
+        broken."""
         v = self._eval(self._jacobian_expr)
+        if self.broken is not None:  # broken points carry the linear residual law instead
+            omega = self.damage_values(self.kappa_trial.x.array).reshape(*v.shape, -1)
+            v = np.where(omega.min(axis=2) >= self._damage_cap, 1.0, v)
         return self.mesh.comm.allreduce(float(v.min()) if v.size else math.inf, op=MPI.MIN)
 
     # -- output ----------------------------------------------------------------------
