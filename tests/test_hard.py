@@ -329,3 +329,21 @@ def test_near_incompressible_3d_patch_hencky():
     F, P_yy, its = _box_uniaxial("hencky", 0.4999)
     assert F == pytest.approx(P_yy, rel=1e-9)
     assert max(its) <= 12
+
+
+def test_broken_points_are_exempt_from_the_inversion_guard():
+    """A broken point carries the linear residual law, so its cell may invert: the guard
+    reads det F only where some mechanism is below the cap (in-plane det F of u = (0,
+    -4 y) is -3)."""
+    st = Strip(TriadComposite(plane=True), measure="hencky", nx=2, ny=3)
+    p = st.problem
+    V = fem.Function(p.W)
+    V.sub(0).interpolate(lambda x: np.vstack([0 * x[0], -4.0 * x[1]]))
+    p.w.x.array[:] = V.x.array
+    p.w.x.scatter_forward()
+    assert p.min_jacobian() == pytest.approx(-3.0, rel=1e-12)
+    p.kappa_trial.x.array[:] = 1e3  # every law far past its end
+    assert p.min_jacobian() == 1.0
+    p.kappa_trial.x.array[::7] = 0.0  # points with an intact mechanism count again
+    assert p.min_jacobian() == pytest.approx(-3.0, rel=1e-12)
+    st.destroy()
