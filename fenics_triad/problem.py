@@ -199,7 +199,6 @@ class TriadProblem:
             self._owned_cell_dofs = compat.cell_dofs(V0)[:n_owned, 0]
         self.residual = compat.form(R)
         self.jacobian = compat.form(J)
-        self.jacobian_lifting = compat.form(ufl.action(J, self.g))
         self._output_expr = self._build_output_expr()
         F2 = self.F
         detF = F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0] if self.plane else ufl.det(F2)

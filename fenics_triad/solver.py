@@ -57,8 +57,8 @@ class BorderedNewton:
         self.c = constraint
         self.A = fem_petsc.create_matrix(problem.jacobian)
         self.b = fem_petsc.create_vector(problem.residual)
-        self.bg = fem_petsc.create_vector(problem.jacobian_lifting)
-        self.d1, self.d2 = self.b.duplicate(), self.b.duplicate()
+        self.bg, self.d1, self.d2 = self.b.duplicate(), self.b.duplicate(), self.b.duplicate()
+        self._bc_rows = self._constrained_rows()
         self.gvec = compat.petsc_vec(problem.g)
         comm = problem.mesh.comm
         self.ksp = PETSc.KSP().create(comm)
@@ -131,12 +131,7 @@ class BorderedNewton:
                 dlam = 0.0
             else:
                 if not self._d1_current:  # d(w)/d(lambda) of the factorised tangent
-                    with self.bg.localForm() as bl:
-                        bl.set(0.0)
-                    fem_petsc.assemble_vector(self.bg, self.p.jacobian_lifting)
-                    self.bg.ghostUpdate(addv=PETSc.InsertMode.ADD,
-                                        mode=PETSc.ScatterMode.REVERSE)
-                    fem_petsc.set_bc(self.bg, self.bcs)
+                    fem_petsc.set_bc(self.bg, self.bcs)  # bg = K g (_factorise)
                     self.bg.scale(-1.0)
                     if not self._backsolve(self.bg, self.d1):
                         return NewtonResult(False, it, rnorm, "linear solve failed")
@@ -203,10 +198,23 @@ class BorderedNewton:
         w0.destroy()
         return False
 
+    def _constrained_rows(self) -> np.ndarray:
+        """Local indices of the owned dofs that the Dirichlet conditions fix."""
+        probe = self.b.duplicate()
+        probe.set(1.0)
+        fem_petsc.set_bc(probe, self.bcs)  # homogeneous: 0 on the constrained rows
+        rows = np.flatnonzero(probe.array_r == 0.0).astype(PETSc.IntType)
+        probe.destroy()
+        return rows
+
     def _factorise(self) -> bool:
         self.A.zeroEntries()
-        fem_petsc.assemble_matrix(self.A, self.p.jacobian, bcs=self.bcs)
+        # assembled without the conditions, K g (the grip's columns) is one product away;
+        # a separate form for it was a sixth of the cold JIT
+        fem_petsc.assemble_matrix(self.A, self.p.jacobian)
         self.A.assemble()
+        self.A.mult(self.gvec, self.bg)
+        self.A.zeroRowsColumnsLocal(self._bc_rows, diag=1.0)
         try:
             self.ksp.setOperators(self.A)
             self.ksp.setUp()
