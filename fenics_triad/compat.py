@@ -43,8 +43,10 @@ else:
 
 #: JIT options for every form and Expression (a long timeout: parallel cold compiles wait).
 # A long timeout: processes that find another one compiling the same form wait for it
-# (FFCx's default of 10 s fails a sweep run as parallel jobs on a cold cache).
-JIT_OPTIONS = {"cffi_extra_compile_args": ["-O2"], "timeout": 600}
+# (FFCx's default of 10 s fails a sweep run as parallel jobs on a cold cache). -O1 -g0:
+# the full model's cold JIT 31 s -> 20 s against -O2 with debug information, with the
+# same time per iteration and the same curve to the last digit (measured, README's Cost).
+JIT_OPTIONS = {"cffi_extra_compile_args": ["-O1", "-g0"], "timeout": 600}
 if os.environ.get("FENICS_TRIAD_JIT_CACHE"):  # e.g. a node-local cache on a cluster
     JIT_OPTIONS["cache_dir"] = os.environ["FENICS_TRIAD_JIT_CACHE"]
 
