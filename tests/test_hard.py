@@ -323,10 +323,9 @@ def test_near_incompressible_3d_patch(nu):
     assert max(its) <= 3
 
 
-@pytest.mark.slow
 def test_near_incompressible_3d_patch_hencky():
     """The same in 3D Hencky strain (eigenvalue-based ln C; a cold JIT of about 5 min at -O2,
-    1.5 min at -O1 -g0)."""
+    1.5 min at -O1 -g0, which put it back into CI)."""
     F, P_yy, its = _box_uniaxial("hencky", 0.4999)
     assert F == pytest.approx(P_yy, rel=1e-9)
     assert max(its) <= 12
