@@ -219,15 +219,16 @@ def test_irreversibility_load_unload_reload():
 def test_crack_band_keeps_the_crack_row_s_energy_at_the_material_point(measure):
     """The composite (every mechanism, the geometric stage on) at a point of the crack
     row: H_yy grows, H_xx = 0 (the ligament holds it), T_zz = 0 (plane stress). The work
-    per crack area, h x the work per volume to rupture, of rows of h_ref/2 and /4 is
-    within 5% of h_ref's (measured +2.1% and +2.2%; before both yarn laws of the
-    geometric triads mapped their stage's stress, +31% and +58%). The mechanisms share
+    per crack area, h x the work per volume to rupture, of rows of h_ref/2 ... /16 is
+    within 5% of h_ref's (measured +2.1%, +2.2-2.3%, +2.2% and, at /16, +2.1% small,
+    +0.2% Hencky; before both yarn laws of the geometric triads mapped their stage's
+    stress, +31% and +58% at /2 and /4). The mechanisms share
     one strain and break in a different order in each band, so this is not exact. In
     Hencky strain the band is posed on the opening."""
     model = TriadComposite(P, band_axis="opening" if measure == "hencky" else "strain")
     pm = mp.PointModel(model, band=True, measure=measure)
     ref = mp.crack_row_work(pm, 1.0, 1.7, 2000)
-    for r in (0.5, 0.25):
+    for r in (0.5, 0.25, 0.125, 0.0625):
         assert r * mp.crack_row_work(pm, r, 1.2 / r + 0.5, int(2000 / r)) == \
             pytest.approx(ref, rel=0.05)
 
