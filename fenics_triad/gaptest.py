@@ -208,8 +208,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     sol, load = scene["solver"], scene["loading"]
     H0 = scene["geometry"]["thickness"]
     C0 = scene["geometry"]["notch_length"]
-    state = dict(step=0, work=0.0, work_path=0.0, lam_max=0.0, P_max=0.0, P_prev=0.0,
-                 lam_prev=0.0, n_newton=0, cuts=0,
+    state = dict(step=0, work=0.0, work_path=0.0, lam_max=0.0, P_max=0.0, W_Pmax=0.0,
+                 P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
                  P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None,
                  ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0,
                  mode=None, grip_tail_step=None, coarse_omega=[0.0, 0.0])
@@ -352,7 +352,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         if state["P_d"] is None and om > 0 and P < state["P_prev"] and phase == "opening":
             state["P_d"] = state["P_prev"]
         if P > state["P_max"]:
-            state["P_max"], state["step_Pmax"] = P, n
+            state["P_max"], state["step_Pmax"], state["W_Pmax"] = P, n, state["work"]
         elif state["step_Pmax"] == n - 1 and saved:
             # the previous step was the peak so far: write its fields (a stage of Fig. 6/7)
             w_now = p.w.x.array.copy()
@@ -379,6 +379,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         return dict(P_max_N=state["P_max"], P_d_N=state["P_d"],
                     G_f_J_m2=state["work"] / (C0 * H0), W_J=state["work"],
                     G_f_path_J_m2=state["work_path"] / (C0 * H0), W_path_J=state["work_path"],
+                    W_to_P_max_J=state["W_Pmax"], grip_travel_max_m=state["lam_max"],
                     sigma_xx_Pa=load["sigma_xx"], completed=completed, stop_reason=reason,
                     n_steps=state["step"], n_newton=state["n_newton"], n_dofs=gt.n_dofs,
                     wall_s=time.perf_counter() - wall0, jit_s=gt.jit_s,
