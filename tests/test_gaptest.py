@@ -46,13 +46,13 @@ def test_quick_scene_runs_to_separation(shared_tmp):
     top = np.maximum.accumulate(lam)
     new = np.diff(top) > 0
     on_top = lam[:-1] >= top[:-1]  # the step starts at the largest travel: trapezoid
-    W = np.sum(np.where(on_top, 0.5 * (P[1:] + P[:-1]), P[1:])[new] * np.diff(top)[new])
+    dW = np.where(new, np.where(on_top, 0.5 * (P[1:] + P[:-1]), P[1:]) * np.diff(top), 0.0)
+    W = dW.sum()
     assert s["W_J"] == pytest.approx(W, rel=1e-6)
     assert s["W_J"] > s["W_path_J"]  # the loop the machine cannot follow is not recovered
     # W to the peak: the same sum over the steps up to P_max's (row step_P_max, 1-based)
     k = s["step_P_max"]
-    W_peak = np.sum(np.where(on_top, 0.5 * (P[1:] + P[:-1]), P[1:])[:k][new[:k]]
-                    * np.diff(top)[:k][new[:k]])
+    W_peak = dW[:k].sum()
     assert c[k - 1, 1] == pytest.approx(s["P_max_N"], rel=1e-9)  # csv: 10 digits
     # (on this scene W gains nothing after the peak: the two are equal)
     assert s["W_to_P_max_J"] == pytest.approx(W_peak, rel=1e-6)
