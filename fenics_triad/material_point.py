@@ -20,7 +20,8 @@ from . import compat
 from .constitutive import Effects, TriadComposite
 from .knit import Triads
 
-__all__ = ["PointModel", "PointResult", "crack_row_work", "evaluate"]
+__all__ = ["PointModel", "PointResult", "crack_row_cohesive_law", "crack_row_path",
+           "crack_row_work", "evaluate"]
 
 
 @dataclasses.dataclass
@@ -41,7 +42,7 @@ class PointModel:
         """``band``: the damage of a crack band whose ratio h / h_ref is :attr:`band_ratio`
         (a Constant, 1 to begin with); ``measure``: the strain measure of H (for a band
         posed on the opening)."""
-        self.model = model
+        self.model, self.band = model, band
         self.mesh = dmesh.create_unit_square(MPI.COMM_SELF, 1, 1)
         self.H = fem.Constant(self.mesh, np.zeros((3, 3), dtype=compat.ScalarType))
         self.band_ratio = fem.Constant(self.mesh, compat.ScalarType(1.0))
@@ -159,21 +160,22 @@ def uniaxial_stress_path(strains, axis: int = 0, **kwargs) -> PointResult:
     ), np.stack([H for H, _ in rows])
 
 
-def crack_row_work(pm: PointModel, band_ratio: float, e_end: float, n: int,
-                   shear: float = 0.0) -> float:
-    """Work per volume to rupture at a point of the gap test's crack row.
+def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
+                   shear: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The path of a point of the gap test's crack row: returns (H, T), n x 3 x 3 each.
 
     H_yy grows from 0 to ``e_end`` in ``n`` steps, H_xx = 0 (the ligament holds it),
     H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, README's mesh), T_zz = 0 (plane
     stress, solved by Newton on H_zz); damage is that of a band h / h_ref =
-    ``band_ratio`` (``pm`` built with ``band=True``). Returns int T : dH (trapezoid).
-    Raises RuntimeError if the point is not broken at the end.
+    ``band_ratio`` (``pm`` built with ``band=True``; without, the undamaged law's path
+    if its model has no damage).
     """
-    pm.band_ratio.value = band_ratio
+    if pm.band:
+        pm.band_ratio.value = band_ratio
     kappa = np.zeros(pm.model.n_history)
-    e_zz, work, peak = 0.0, 0.0, 0.0
-    H_old, T_old = np.zeros((3, 3)), np.zeros((3, 3))
-    for e in np.linspace(0.0, e_end, n):
+    e_zz = 0.0
+    Hs, Ts = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+    for i, e in enumerate(np.linspace(0.0, e_end, n)):
         g = 0.5 * shear * e
         for _ in range(40):
             H = np.array([[0.0, g, 0.0], [g, e, 0.0], [0.0, 0.0, e_zz]])
@@ -182,11 +184,47 @@ def crack_row_work(pm: PointModel, band_ratio: float, e_end: float, n: int,
                 break
             H[2, 2] += 1e-8
             e_zz -= out[8] / ((pm(H, kappa)[8] - out[8]) / 1e-8)
-        T = out[:9].reshape(3, 3)
-        work += 0.5 * float(np.sum((T + T_old) * (H - H_old)))
-        H_old, T_old, peak = H, T, max(peak, T[1, 1])
-        kappa = out[-pm.model.n_history:].copy()
-    if T[1, 1] > 1e-9 * peak:
+        Hs[i], Ts[i] = H, out[:9].reshape(3, 3)
+        kappa = out[len(out) - pm.model.n_history:].copy()
+    return Hs, Ts
+
+
+def crack_row_work(pm: PointModel, band_ratio: float, e_end: float, n: int,
+                   shear: float = 0.0) -> float:
+    """Work per volume to rupture at a point of the gap test's crack row
+    (:func:`crack_row_path`'s path), int T : dH by the trapezoid.
+
+    Raises RuntimeError if the point is not broken at the end.
+    """
+    H, T = crack_row_path(pm, band_ratio, e_end, n, shear)
+    work = 0.5 * float(np.sum((T[1:] + T[:-1]) * np.diff(H, axis=0)))
+    peak = max(float(T[:, 1, 1].max()), 0.0)
+    if T[-1, 1, 1] > 1e-9 * peak:
         raise RuntimeError(f"crack_row_work: not broken at H_yy = {e_end} "
-                           f"(T_yy = {T[1, 1]:.3g} Pa of {peak:.3g})")
+                           f"(T_yy = {T[-1, 1, 1]:.3g} Pa of {peak:.3g})")
     return work
+
+
+def crack_row_cohesive_law(pm: PointModel, pm_elastic: PointModel, band_ratio: float,
+                           h_ref: float, e_end: float, n: int):
+    """The crack row's traction against its cohesive opening, in Hencky strain along
+    :func:`crack_row_path` (a band h = ``band_ratio`` x ``h_ref`` high).
+
+    Returns (t, w, w_c): t = T_yy / lambda the nominal traction (T conjugate to H),
+    w = h (lambda - 1) the band's opening, w_c = w - h (lambda_el(t) - 1) the opening
+    beyond what the undamaged law (``pm_elastic``: the model with damage off) stretches
+    under t over the same h, the part a cohesive crack holds. A band regularises the
+    structure when t(w_c) is the same for every h (README, What accuracy costs).
+    """
+    H, T = crack_row_path(pm_elastic, 1.0, 3.0, 3000)
+    lam_el = np.exp(H[:, 1, 1])
+    t_el = T[:, 1, 1] / lam_el
+    falls = np.flatnonzero(np.diff(t_el) <= 0)  # invert t(lambda) up to its first maximum
+    stop = falls[0] + 1 if falls.size else len(t_el)
+    H, T = crack_row_path(pm, band_ratio, e_end, n)
+    lam = np.exp(H[:, 1, 1])
+    t = T[:, 1, 1] / lam
+    h = band_ratio * h_ref
+    w = h * (lam - 1)
+    w_c = np.maximum(w - h * (np.interp(t, t_el[:stop], lam_el[:stop]) - 1), 0.0)
+    return t, w, w_c

@@ -9,7 +9,7 @@ export OMPI_MCA_rmaps_base_oversubscribe=1 PRTE_MCA_rmaps_default_mapping_policy
 mpirun -n 2 .venv/bin/python -m pytest -q -p no:cacheprovider tests
 if [ -x .venv/bin/ruff ] || .venv/bin/python -m pip install -q --disable-pip-version-check \
     -c .venv/constraints.txt ruff 2>/dev/null; then
-  .venv/bin/ruff check fenics_triad tests demos meshes
+  .venv/bin/ruff check fenics_triad tests demos meshes benchmarks
 else
   echo "ruff could not be installed (no PyPI?): lint skipped"
 fi

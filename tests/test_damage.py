@@ -242,3 +242,28 @@ def test_crack_row_shear_is_mirror_symmetric_and_adds_work():
     w0, wp, wm = (mp.crack_row_work(pm, 0.5, 2.9, 4000, shear) for shear in (0.0, 0.4, -0.4))
     assert wp == pytest.approx(wm, rel=1e-9)
     assert wp > 1.03 * w0
+
+
+def test_crack_row_cohesive_law_is_the_point_s_work_and_opens_only_with_damage():
+    """``material_point.crack_row_cohesive_law`` at h_ref/4 (the shipped band), Hencky:
+    the area under its traction t = T_yy / lambda against the opening w = h (lambda - 1)
+    is h x the work T : dH of ``crack_row_work`` on the same path (independent
+    discretisations of one integral), and where the point still follows the undamaged
+    law (t equal to the elastic path's at the same stretch) the cohesive opening w_c is
+    zero: the band's own elastic stretch is taken out, as the cells beside it carry it."""
+    from fenics_triad.constitutive import Effects
+
+    h_ref, r = 4.0e-3, 0.25
+    pm = mp.PointModel(TriadComposite(P, band_axis="opening"), band=True, measure="hencky")
+    elastic = Effects(matrix_damage=False, yarn_axial_damage=False,
+                      yarn_transverse_damage=False)
+    pm_el = mp.PointModel(TriadComposite(P, effects=elastic), measure="hencky")
+    e_end, n = 1.2 / r + 0.5, 8000
+    t, w, w_c = mp.crack_row_cohesive_law(pm, pm_el, r, h_ref, e_end, n)
+    area = float(np.sum(0.5 * (t[1:] + t[:-1]) * np.diff(w)))
+    assert area == pytest.approx(r * h_ref * mp.crack_row_work(pm, r, e_end, n), rel=1e-5)
+    H_el, T_el = mp.crack_row_path(pm_el, 1.0, e_end, n)
+    lam = np.exp(H_el[:, 1, 1])
+    undamaged = (np.abs(t - T_el[:, 1, 1] / lam) < 1e-6 * np.abs(t).max()) & (lam > 1.01)
+    assert undamaged.sum() > 50
+    assert np.abs(w_c[undamaged]).max() < 1e-3 * r * h_ref
