@@ -42,7 +42,7 @@ class PointModel:
         """``band``: the damage of a crack band whose ratio h / h_ref is :attr:`band_ratio`
         (a Constant, 1 to begin with); ``measure``: the strain measure of H (for a band
         posed on the opening)."""
-        self.model, self.band = model, band
+        self.model = model
         self.mesh = dmesh.create_unit_square(MPI.COMM_SELF, 1, 1)
         self.H = fem.Constant(self.mesh, np.zeros((3, 3), dtype=compat.ScalarType))
         self.band_ratio = fem.Constant(self.mesh, compat.ScalarType(1.0))
@@ -167,11 +167,9 @@ def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
     H_yy grows from 0 to ``e_end`` in ``n`` steps, H_xx = 0 (the ligament holds it),
     H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, README's mesh), T_zz = 0 (plane
     stress, solved by Newton on H_zz); damage is that of a band h / h_ref =
-    ``band_ratio`` (``pm`` built with ``band=True``; without, the undamaged law's path
-    if its model has no damage).
+    ``band_ratio`` (``pm`` built with ``band=True``; without, the model's own law).
     """
-    if pm.band:
-        pm.band_ratio.value = band_ratio
+    pm.band_ratio.value = band_ratio
     kappa = np.zeros(pm.model.n_history)
     e_zz = 0.0
     Hs, Ts = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))

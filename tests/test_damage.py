@@ -6,7 +6,7 @@ from ufl_eval import scalar_law
 
 from fenics_triad import damage as dmg
 from fenics_triad import material_point as mp
-from fenics_triad.constitutive import TriadComposite
+from fenics_triad.constitutive import Effects, TriadComposite
 from fenics_triad.parameters import Parameters
 
 P = Parameters()
@@ -251,8 +251,6 @@ def test_crack_row_cohesive_law_is_the_point_s_work_and_opens_only_with_damage()
     discretisations of one integral), and where the point still follows the undamaged
     law (t equal to the elastic path's at the same stretch) the cohesive opening w_c is
     zero: the band's own elastic stretch is taken out, as the cells beside it carry it."""
-    from fenics_triad.constitutive import Effects
-
     h_ref, r = 4.0e-3, 0.25
     pm = mp.PointModel(TriadComposite(P, band_axis="opening"), band=True, measure="hencky")
     elastic = Effects(matrix_damage=False, yarn_axial_damage=False,
