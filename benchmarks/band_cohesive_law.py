@@ -17,7 +17,8 @@ openings at which 50%, 90% and 99% of that work are done (one JSON line each), a
 with ``--plot FILE`` draws t against w_c. The energy is the band's design target
 (a test checks it within 5%); the openings show whether the law's shape is kept.
 
-    python benchmarks/band_cohesive_law.py [--no-geometric-stage] [--plot band_law.png]
+    python benchmarks/band_cohesive_law.py [--no-geometric-stage] [--band-start peak]
+                                           [--plot band_law.png]
 """
 
 from __future__ import annotations
@@ -37,11 +38,17 @@ from fenics_triad.parameters import Parameters
 RATIOS = (1.0, 0.5, 0.25, 0.125, 0.0625)
 
 
-def cohesive_law(effects: Effects, h_ref: float, ratios=RATIOS) -> list[dict]:
-    """The crack row's t, w and w_c (arrays) and their figures for each band ratio."""
+def cohesive_law(effects: Effects, h_ref: float, ratios=RATIOS,
+                 band_start: str = "onset") -> list[dict]:
+    """The crack row's t, w and w_c (arrays) and their figures for each band ratio;
+    ``band_start``: each law's band branch from its onset or from the calibrated point's
+    peak (``model.band_start``)."""
     params = Parameters()
-    pm = mp.PointModel(TriadComposite(params, effects=effects, band_axis="opening"),
-                       band=True, measure="hencky")
+    model = TriadComposite(params, effects=effects, band_axis="opening")
+    if band_start == "peak":
+        model = TriadComposite(params, effects=effects, band_axis="opening",
+                               band_starts=mp.crack_row_peak_history(model))
+    pm = mp.PointModel(model, band=True, measure="hencky")
     elastic = dataclasses.replace(effects, matrix_damage=False, yarn_axial_damage=False,
                                   yarn_transverse_damage=False)
     pm_el = mp.PointModel(TriadComposite(params, effects=elastic), measure="hencky")
@@ -67,11 +74,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-geometric-stage", action="store_true",
                     help="the model without eq. (10)'s geometric stage")
+    ap.add_argument("--band-start", choices=("onset", "peak"), default="onset",
+                    help="where each law's band branch begins (model.band_start)")
     ap.add_argument("--h-ref", type=float, default=4.0e-3, help="h_ref in m (one stitch)")
     ap.add_argument("--plot", help="PNG file: traction against the cohesive opening")
     a = ap.parse_args()
     effects = Effects(geometric_stage=not a.no_geometric_stage)
-    rows = cohesive_law(effects, a.h_ref)
+    rows = cohesive_law(effects, a.h_ref, band_start=a.band_start)
     if MPI.COMM_WORLD.rank:  # a point model on every rank; one writes
         return
     for row in rows:
@@ -90,7 +99,8 @@ def main() -> None:
         ax.set_xlabel("cohesive opening $w_c$ [mm]")
         ax.set_ylabel("nominal traction $t$ [MPa]")
         ax.set_title("crack-row point" + (", geometric stage off"
-                                          if a.no_geometric_stage else ""))
+                                          if a.no_geometric_stage else "")
+                     + f", band from each law's {a.band_start}")
         ax.legend()
         fig.tight_layout()
         fig.savefig(a.plot, dpi=120)

@@ -109,17 +109,22 @@ class TriadComposite:
             before its laws end) or "opening" (the nominal stress against the opening
             h (lambda - 1), so a fine band opens as far as the calibrated one; the scene's
             default). The same in small strain (README, crack band).
+        band_starts: history name -> the strain from which the band maps that law (None or
+            a name left out: the law's onset). :func:`~fenics_triad.material_point.
+            crack_row_peak_history` gives the calibrated crack-row point's history at its
+            peak, so that the band's law is calibrated up to the composite's peak.
     """
 
     def __init__(self, params=None, triads: Triads | None = None,
                  effects: Effects = Effects(), plane: bool = True, band_energy="total",
-                 band_axis="strain"):
+                 band_axis="strain", band_starts: dict | None = None):
         if band_energy not in ("total", "post_onset"):
             raise ValueError(f"band_energy: expected 'total' or 'post_onset', got {band_energy!r}")
         if band_axis not in ("opening", "strain"):
             raise ValueError(f"band_axis: expected 'opening' or 'strain', got {band_axis!r}")
         self.band_total = band_energy == "total"
         self.band_axis = band_axis
+        self.band_starts = dict(band_starts or {})
         self.params: Parameters = load_parameters(params)
         self.triads = plain_jersey() if triads is None else triads
         self.effects = effects
@@ -177,22 +182,25 @@ class TriadComposite:
         """
         p, e, K = self.params, self.effects, len(self.triads)
         band = (r, self.band_total, measure if self.band_axis == "opening" else "small")
+        start = self.band_starts.get
         i = 0
         omega_m = None
         if e.matrix_damage:
-            omega_m = dmg.matrix_damage(kappa[0], p.matrix, *band)
+            omega_m = dmg.matrix_damage(kappa[0], p.matrix, *band, start=start("eps_m"))
             i = 1
         omega_N = [None] * K
         if e.yarn_axial_damage:
             omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, *band,
-                                             stage=self.geometric_stage(k))
+                                             stage=self.geometric_stage(k),
+                                             start=start(f"eps_N{k + 1}"))
                        for k in range(K)]
             i += K
         omega_T = [None] * K
         if e.yarn_transverse_damage:
             omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage,
                                                   *band, stage=self.geometric_stage(k),
-                                                  c=self.crack_path_ratio(k))
+                                                  c=self.crack_path_ratio(k),
+                                                  start=start(f"eps_T{k + 1}"))
                        for k in range(K)]
         return omega_m, [dmg.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
 

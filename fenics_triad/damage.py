@@ -23,6 +23,13 @@ which keeps the whole dissipation.
 A geometric triad's axial law damages its stage's stress (eq. 10), not E eps: the band
 maps that stress and its energies are under it (:class:`GeometricStage`).
 
+``start``: the strain from which a law's branch is mapped, its onset eps0 by default. A
+composite's laws start at different strains, so mapping each from its own onset moves the
+composite's peak (a fine band's crack row peaks higher, README). Mapping each from its
+strain at the calibrated composite's peak (``model.band_start = "peak"``) leaves the
+point's law up to its peak as calibrated, as Bazant and Oh's band does with one law; the
+branch after it keeps the whole dissipation (:func:`start_energy_ratio`).
+
 At finite strain a law can be stretched along the opening instead, h (lambda - 1) across
 a band of height h (``measure`` names the strain measure; :func:`band_strain`): along
 its own Hencky strain, a band of h_ref/16 opens by metres before its laws end, where the
@@ -47,6 +54,7 @@ __all__ = [
     "matrix_damage",
     "max_principal_strain",
     "onset_energy_fraction",
+    "start_energy_ratio",
     "transverse_strain",
     "yarn_axial_damage",
     "yarn_damage",
@@ -187,30 +195,34 @@ def _in_band(law, eps, eps0: float, r, beta: float = 0.0, measure: str = "small"
     """
     if isinstance(r, int | float) and r == 1.0:
         return law(eps)
-    e = band_strain(eps, eps0, band_stretch(r, beta), measure)
+    e = band_strain(eps, eps0, band_stretch(r, beta), measure)  # eps0: the branch's start
     es = _post_onset(eps, eps0)
     ratio = ufl.conditional(ufl.gt(eps, eps0), stress(e) * _nominal_factor(e, measure)
                             / (stress(es) * _nominal_factor(es, measure)), 1.0)
     return 1 - (1 - law(e)) * ratio
 
 
-def matrix_damage(eps_m, mat: Matrix, r=1.0, total: bool = False, measure: str = "small"):
+def matrix_damage(eps_m, mat: Matrix, r=1.0, total: bool = False, measure: str = "small",
+                  start: float | None = None):
     """Eq. (15): omega_m linear from eps_mc to eps_mf, driven by eps_m^+ of eq. (13).
 
     ``total``: the band keeps the whole dissipation, not only the post-onset part.
-    ``measure``: the strain measure of eps_m, in which the band finds the opening."""
-    return _in_band(lambda e: _linear_ramp(e, mat.eps_mc, mat.eps_mf), eps_m, mat.eps_mc, r,
-                    _beta(mat) if total else 0.0, measure)
+    ``measure``: the strain measure of eps_m, in which the band finds the opening.
+    ``start``: where the band's branch begins (None: the onset eps_mc)."""
+    start, beta = _start(mat, start, total)
+    return _in_band(lambda e: _linear_ramp(e, mat.eps_mc, mat.eps_mf), eps_m, start, r,
+                    beta, measure)
 
 
 def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0, total: bool = False,
-                      measure: str = "small", stage: GeometricStage | None = None):
+                      measure: str = "small", stage: GeometricStage | None = None,
+                      start: float | None = None):
     """Eq. (19): two-stage axial damage omega_N of a triad, driven by eps_N (eq. 4).
 
     ``stage``: the triad's geometric stage (10), the stress the band maps (None: eq. 11's
-    linear yarn)."""
-    return _in_band(lambda e: _axial(e, law), eps_N, law.eps_N0, r,
-                    _beta(law, stage) if total else 0.0, measure,
+    linear yarn). ``start``: where the band's branch begins (None: the onset eps_N0)."""
+    start, beta = _start(law, start, total, stage)
+    return _in_band(lambda e: _axial(e, law), eps_N, start, r, beta, measure,
                     _linear if stage is None else stage.stress)
 
 
@@ -279,6 +291,62 @@ def _beta(law, stage: GeometricStage | None = None) -> float:
     return f / (1 - f)
 
 
+def _onset(law) -> float:
+    return law.eps_mc if isinstance(law, Matrix) else (
+        law.eps_T0 if isinstance(law, YarnTransverseDamage) else law.eps_N0)
+
+
+def _start(law, start, total: bool, stage=None):
+    # (start, beta) of a matrix or axial law: its onset's closed forms unless it starts later
+    if start is None or start <= _onset(law):
+        return _onset(law), (_beta(law, stage) if total else 0.0)
+    return float(start), (start_energy_ratio(law, start, stage) if total else 0.0)
+
+
+def _omega_numeric(law, e):
+    if isinstance(law, Matrix):
+        return np.clip((e - law.eps_mc) / (law.eps_mf - law.eps_mc), 0.0, 1.0)
+    if isinstance(law, YarnTransverseDamage):
+        return np.clip((e - law.eps_T0) / (law.eps_Tc - law.eps_T0), 0.0, 1.0)
+    es = np.maximum(e, law.eps_N0)
+    stage2 = (1 + law.R_drop) * (1 - law.eps_N0 / es)
+    stage3 = 1 - law.R_1 / es * np.exp(-law.R_2 * (es - law.eps_N0) ** law.q)
+    return np.where(e <= law.eps_N0, 0.0, np.where(e < law.eps_N1, stage2, stage3))
+
+
+@functools.cache
+def start_energy_ratio(law, start: float, stage: GeometricStage | None = None,
+                       c: float | None = None) -> float:
+    """beta = A_before / A_after of a law whose band branch begins at ``start``: the areas
+    under (1 - omega) s(eps) before and after it (s the undamaged stress per unit modulus:
+    eps, a geometric stage's, or for a transverse law the stage's s(c eps)), so that
+    :func:`band_stretch` keeps the whole dissipation. At the onset it is U0 / A.
+    0 when the law is broken by ``start``: it has nothing left to stretch, and its energy
+    scales with the band (h / h_ref of it).
+    """
+    if isinstance(law, Matrix):
+        end = law.eps_mf
+    elif isinstance(law, YarnTransverseDamage):
+        end = law.eps_Tc
+    else:  # the stage-3 tail, to where exp(-R_2 x^q) < e^-60
+        end = law.eps_N0 + max(2 * (law.eps_N1 - law.eps_N0), (60 / law.R_2) ** (1 / law.q))
+    if not start < end:
+        return 0.0
+
+    def s(e):
+        if stage is None:
+            return e
+        if isinstance(law, YarnTransverseDamage):
+            return stage.stress(e * (1.0 if c is None else max(float(c), 1e-6)))
+        return stage.stress(e)
+
+    def area(a, b):
+        e = np.linspace(a, b, 200001)
+        f = (1 - _omega_numeric(law, e)) * s(e)
+        return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(e)))
+    return area(0.0, start) / area(start, end)
+
+
 def transverse_strain(eps_M, eps_L):
     """Eq. (17): eps_T = sqrt(eps_M^2 + eps_L^2) (shifted by 1e-24 for a finite derivative)."""
     return ufl.sqrt(eps_M**2 + eps_L**2 + 1e-24)
@@ -286,7 +354,7 @@ def transverse_strain(eps_M, eps_L):
 
 def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool = False,
                            measure: str = "small", stage: GeometricStage | None = None,
-                           c: float | None = None):
+                           c: float | None = None, start: float | None = None):
     """Eq. (20): omega_T linear from eps_T0 to eps_Tc.
 
     ``stage``, ``c``: a geometric triad's stage, and its axial over its transverse strain
@@ -294,16 +362,23 @@ def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool 
     the band maps the triad's strain by the law's ratio eps~_T / eps_T and takes
     s(c eps~_T) / s(c eps_T) for the ratio of stresses (eps~_T / eps_T for a linear
     triad). A constant c keeps omega_T a function of eps_T alone: with the axial history
-    in it, the damage fell as the axial strain grew (the staggered passes then cycled)."""
+    in it, the damage fell as the axial strain grew (the staggered passes then cycled).
+    ``start``: where the band's branch begins (None: the onset eps_T0)."""
     stress, beta = _linear, _beta(law) if total else 0.0
-    if stage is not None and c is not None:
+    staged = stage is not None and c is not None
+    if staged:
         c = max(float(c), 1e-6)
 
         def stress(x):
             return stage.stress(x * c)
         if total:
             beta = _staged_transverse_beta(law, stage, c)
-    return _in_band(lambda e: _linear_ramp(e, law.eps_T0, law.eps_Tc), eps_T, law.eps_T0, r,
+    if start is not None and start > law.eps_T0:
+        beta = (start_energy_ratio(law, float(start), stage if staged else None,
+                                   c if staged else None) if total else 0.0)
+    else:
+        start = law.eps_T0
+    return _in_band(lambda e: _linear_ramp(e, law.eps_T0, law.eps_Tc), eps_T, start, r,
                     beta, measure, stress)
 
 

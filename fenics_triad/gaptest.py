@@ -21,7 +21,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from . import checkpoint, compat
+from . import checkpoint, compat, material_point
 from .constitutive import Effects, TriadComposite
 from .errors import InputError, SolverStopped
 from .knit import plain_jersey
@@ -70,6 +70,11 @@ class GapTest:
             triads = triads.merged(m["triad_count"])
         self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True,
                                     band_energy=m["band_energy"], band_axis=m["band_axis"])
+        if m["band_start"] == "peak" and m["crack_band"] and self.model.effects.any_damage:
+            self.model = TriadComposite(
+                self.params, triads, self.model.effects, plane=True,
+                band_energy=m["band_energy"], band_axis=m["band_axis"],
+                band_starts=material_point.crack_row_peak_history(self.model))
         ratio = None
         self.coarse = None  # local cells wider than h_ref: their softening is not regularised
         if m["crack_band"] and self.model.effects.any_damage:

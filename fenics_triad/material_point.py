@@ -21,7 +21,7 @@ from .constitutive import Effects, TriadComposite
 from .knit import Triads
 
 __all__ = ["PointModel", "PointResult", "crack_row_cohesive_law", "crack_row_path",
-           "crack_row_work", "evaluate"]
+           "crack_row_peak_history", "crack_row_work", "evaluate"]
 
 
 @dataclasses.dataclass
@@ -161,8 +161,9 @@ def uniaxial_stress_path(strains, axis: int = 0, **kwargs) -> PointResult:
 
 
 def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
-                   shear: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """The path of a point of the gap test's crack row: returns (H, T), n x 3 x 3 each.
+                   shear: float = 0.0, history: bool = False):
+    """The path of a point of the gap test's crack row: returns (H, T), n x 3 x 3 each
+    (and with ``history`` the history vectors, n x n_history).
 
     H_yy grows from 0 to ``e_end`` in ``n`` steps, H_xx = 0 (the ligament holds it),
     H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, README's mesh), T_zz = 0 (plane
@@ -173,6 +174,7 @@ def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
     kappa = np.zeros(pm.model.n_history)
     e_zz = 0.0
     Hs, Ts = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
+    Ks = np.zeros((n, kappa.size))
     for i, e in enumerate(np.linspace(0.0, e_end, n)):
         g = 0.5 * shear * e
         for _ in range(40):
@@ -184,7 +186,25 @@ def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
             e_zz -= out[8] / ((pm(H, kappa)[8] - out[8]) / 1e-8)
         Hs[i], Ts[i] = H, out[:9].reshape(3, 3)
         kappa = out[len(out) - pm.model.n_history:].copy()
-    return Hs, Ts
+        Ks[i] = kappa
+    return (Hs, Ts, Ks) if history else (Hs, Ts)
+
+
+def crack_row_peak_history(model: TriadComposite, e_end: float = 0.8,
+                           n: int = 1601) -> dict[str, float]:
+    """The history (name -> driving strain) of the calibrated crack-row point
+    (:func:`crack_row_path`, r = 1, Hencky) at the peak of its nominal traction T_yy /
+    lambda: ``model.band_start = "peak"`` maps each law from there (damage.py).
+
+    Raises RuntimeError if the traction has no peak before ``e_end``.
+    """
+    calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane)
+    H, T, K = crack_row_path(PointModel(calibrated), 1.0, e_end, n, history=True)
+    t = T[:, 1, 1] / np.exp(H[:, 1, 1])
+    i = int(np.argmax(t))
+    if i == n - 1:
+        raise RuntimeError(f"crack_row_peak_history: the traction still rises at H_yy = {e_end}")
+    return dict(zip(calibrated.history_names, (float(k) for k in K[i])))
 
 
 def crack_row_work(pm: PointModel, band_ratio: float, e_end: float, n: int,

@@ -57,6 +57,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
         "band_energy": "total",  # the band keeps per crack area: each law's total | post_onset
         "band_axis": "opening",  # the band stretches each law along the opening | its strain
+        "band_start": "onset",  # each law's band branch from its onset | the point's peak
     },
     "solver": {
         "scheme": "staggered",  # staggered | implex | implicit
@@ -94,6 +95,7 @@ _CHOICES = {
     "model.strain": ("small", "green", "hencky"),
     "model.band_energy": ("total", "post_onset"),
     "model.band_axis": ("opening", "strain"),
+    "model.band_start": ("onset", "peak"),
     "solver.scheme": ("implex", "staggered", "implicit"),
     "solver.control": ("crack_opening", "grip"),
 }

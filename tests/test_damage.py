@@ -129,6 +129,58 @@ def test_total_band_energy_keeps_the_whole_dissipation_per_crack_area(law):
     assert r * band == pytest.approx(cal, rel=2e-4)
 
 
+# a start inside each law's softening branch (band_start "peak" maps from there)
+STARTS = {"matrix": 0.5 * (P.matrix.eps_mc + P.matrix.eps_mf),
+          "axial": P.yarn_axial_damage.eps_N1 + 0.01,
+          "transverse": 0.5 * (P.yarn_transverse_damage.eps_T0 + P.yarn_transverse_damage.eps_Tc)}
+STARTS.update(axial_geometric=STARTS["axial"], transverse_geometric=STARTS["transverse"])
+
+
+def start_ratio(law, start):
+    arg = LAWS[law][2]
+    if law == "axial_geometric":
+        return dmg.start_energy_ratio(arg, start, STAGE)
+    if law == "transverse_geometric":
+        return dmg.start_energy_ratio(arg, start, STAGE, C_T)
+    return dmg.start_energy_ratio(arg, start)
+
+
+@pytest.mark.parametrize("law", BAND_LAWS)
+def test_start_energy_ratio_at_the_onset_is_the_closed_form_one(law):
+    """The numerical areas of ``start_energy_ratio`` against the closed forms (and the
+    axial tail's own quadrature) of ``onset_energy_fraction``, U0 / A at the onset."""
+    frac = onset_fraction(law)
+    assert start_ratio(law, LAWS[law][1]) == pytest.approx(frac / (1 - frac), rel=1e-6)
+
+
+@pytest.mark.parametrize("law", BAND_LAWS)
+def test_band_from_a_later_start_is_calibrated_before_it_and_keeps_the_whole_energy(law):
+    """r = 1/4 with the branch mapped from a start inside the softening (band_start
+    "peak"): up to the start the band's damage is the calibrated law's, and h x the whole
+    area under (1 - omega) s is h_ref x the calibrated one's."""
+    r, start = 0.25, STARTS[law]
+    f, eps0, arg = LAWS[law]
+    assert eps0 < start
+    e = np.linspace(0.0, start, 2001)
+    np.testing.assert_allclose(scalar_law(lambda x, a: f(x, a, r, total=True, start=start),
+                                          e, arg), scalar_law(f, e, arg), atol=1e-12)
+    beta = start_ratio(law, start)
+    rho = dmg.band_stretch(r, beta)
+    assert beta > onset_fraction(law) / (1 - onset_fraction(law))  # more is before it
+
+    def area(w, e):
+        s = (1 - w) * undamaged(law, e)
+        assert s[-1] < 1e-9 * s.max()  # broken by the end of the grid
+        return np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(e))
+
+    e_cal = np.linspace(0.0, eps0 + 0.6, 60001)
+    e_band = np.linspace(0.0, start + 0.6 / rho, 600001)
+    cal = area(scalar_law(f, e_cal, arg), e_cal)
+    band = area(scalar_law(lambda x, a: f(x, a, r, total=True, start=start), e_band, arg),
+                e_band)
+    assert r * band == pytest.approx(cal, rel=2e-4)
+
+
 # uniaxial stretch lambda of a strain e, its inverse, and d e / d lambda (numpy, independent
 # of damage.py): the nominal stress of the conjugate stress s is s * de/dlambda
 KINEMATICS = {"hencky": (np.exp, np.log, lambda e: np.exp(-e)),
@@ -265,3 +317,31 @@ def test_crack_row_cohesive_law_is_the_point_s_work_and_opens_only_with_damage()
     undamaged = (np.abs(t - T_el[:, 1, 1] / lam) < 1e-6 * np.abs(t).max()) & (lam > 1.01)
     assert undamaged.sum() > 50
     assert np.abs(w_c[undamaged]).max() < 1e-3 * r * h_ref
+
+
+def test_band_from_the_peak_keeps_the_crack_row_point_calibrated_to_its_peak():
+    """band_start "peak" (h_ref/8, Hencky, on the opening): along the crack-row path the
+    traction is the calibrated point's up to its peak, where each law's band branch then
+    begins; the band from each law's onset peaks 46% higher instead (README). h x the
+    work to rupture stays h_ref's within 3% (measured -0.6%): the laws broken before
+    the peak (two triads' transverse ones) cannot be stretched after it."""
+    r, e_end, n = 0.125, 1.2 / 0.125 + 0.5, 12000
+    onset = TriadComposite(P, band_axis="opening")
+    peak = TriadComposite(P, band_axis="opening", band_starts=mp.crack_row_peak_history(onset))
+    H, T = mp.crack_row_path(mp.PointModel(onset), 1.0, e_end, n)
+    t_cal = T[:, 1, 1] / np.exp(H[:, 1, 1])
+    i = int(np.argmax(t_cal))
+    assert 0 < i < n // 10
+    works = {}
+    for name, model in (("onset", onset), ("peak", peak)):
+        pm = mp.PointModel(model, band=True, measure="hencky")
+        H, T = mp.crack_row_path(pm, r, e_end, n)
+        works[name] = mp.crack_row_work(pm, r, e_end, n)
+        t = T[:, 1, 1] / np.exp(H[:, 1, 1])
+        if name == "peak":
+            np.testing.assert_allclose(t[:i], t_cal[:i], rtol=1e-9)  # the grids differ at i
+        else:
+            assert t[i] > 1.2 * t_cal[i]
+    pm = mp.PointModel(onset, band=True, measure="hencky")
+    w_ref = mp.crack_row_work(pm, 1.0, e_end, n)
+    assert r * works["peak"] == pytest.approx(w_ref, rel=0.03)
