@@ -165,6 +165,7 @@ BAD = [
     ("[mesh]\nband_size = 4.0e-3\nband_height = 3.0e-3\n", "mesh.band_size"),
     ("[mesh]\nband_cell_length = -1.0e-3\n", "mesh.band_cell_length"),
     ("[mesh]\nnotch_size = 1.0\n", "mesh.notch_size"),
+    ("[model]\nband_start = \"tip\"\n", "model.band_start"),
 ]
 
 
