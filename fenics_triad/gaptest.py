@@ -74,7 +74,7 @@ class GapTest:
             self.model = TriadComposite(
                 self.params, triads, self.model.effects, plane=True,
                 band_energy=m["band_energy"], band_axis=m["band_axis"],
-                band_starts=material_point.crack_row_peak_history(self.model))
+                band_starts=material_point.crack_row_peak_history(self.model, m["strain"]))
         ratio = None
         self.coarse = None  # local cells wider than h_ref: their softening is not regularised
         if m["crack_band"] and self.model.effects.any_damage:

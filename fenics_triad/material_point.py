@@ -190,17 +190,20 @@ def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
     return (Hs, Ts, Ks) if history else (Hs, Ts)
 
 
-def crack_row_peak_history(model: TriadComposite, e_end: float = 0.8,
+def crack_row_peak_history(model: TriadComposite, measure: str = "hencky", e_end: float = 0.8,
                            n: int = 1601) -> dict[str, float]:
     """The history (name -> driving strain) of the calibrated crack-row point
-    (:func:`crack_row_path`, r = 1, Hencky) at the peak of its nominal traction T_yy /
-    lambda: ``model.band_start = "peak"`` maps each law from there (damage.py).
+    (:func:`crack_row_path`, r = 1) at the peak of its nominal traction, T_yy d eps /
+    d lambda in the strain ``measure`` of H (T_yy / lambda in Hencky strain):
+    ``model.band_start = "peak"`` maps each law from there (damage.py).
 
     Raises RuntimeError if the traction has no peak before ``e_end``.
     """
     calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane)
     H, T, K = crack_row_path(PointModel(calibrated), 1.0, e_end, n, history=True)
-    t = T[:, 1, 1] / np.exp(H[:, 1, 1])
+    e = H[:, 1, 1]
+    t = T[:, 1, 1] * {"hencky": np.exp(-e), "green": np.sqrt(1 + 2 * e),
+                      "small": np.ones_like(e)}[measure]
     i = int(np.argmax(t))
     if i == n - 1:
         raise RuntimeError(f"crack_row_peak_history: the traction still rises at H_yy = {e_end}")
