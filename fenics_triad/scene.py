@@ -57,7 +57,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
         "band_energy": "total",  # the band keeps per crack area: each law's total | post_onset
         "band_axis": "opening",  # the band stretches each law along the opening | its strain
-        "band_start": "onset",  # each law's band branch from its onset | the point's peak
+        "band_start": "peak",  # each law's band branch from the crack-row point's peak | its onset
     },
     "solver": {
         "scheme": "staggered",  # staggered | implex | implicit
@@ -86,8 +86,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 ASSUMED = {
     "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_width",
     "geometry.stitch_width", "geometry.stitch_height", "geometry.clip_extent", "geometry.clip_gap",
-    "loading.grip_x", "model.h_ref", "model.band_axis", "mesh.far_size", "mesh.band_size",
-    "mesh.band_height", "solver.damage_cap",
+    "loading.grip_x", "model.h_ref", "model.band_axis", "model.band_start", "mesh.far_size",
+    "mesh.band_size", "mesh.band_height", "solver.damage_cap",
 }
 
 _CHOICES = {

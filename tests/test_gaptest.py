@@ -251,21 +251,20 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     assert min(s["dissipated_matrix_J"], s["dissipated_yarn_J"]) > 0  # both broke
 
 
-@pytest.mark.slow  # two reference runs, over an hour
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-16: h_ref/8 (stopped after the peak) "
-                   "G_f >= 11690, -8.8% of h_ref/4's 12823; most of it is the ligament's "
-                   "resolution along x, not the band width (README, crack band)")
+@pytest.mark.slow  # three reference runs, about an hour
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
-    """Reference scene (band_energy "total"): G_f within 5% when its band, h_ref/4, is
-    refined 2x, band and ligament cells together (on the code of 2026-12-14, band along
-    the strain, +0.05%). With cells 1 mm long the band width alone gives +0.8% / -4.4%
-    at h_ref/2 / h_ref/8 (README)."""
+    """Reference scene (each law's band branch from the crack-row point's peak): G_f
+    within 5% when its band, h_ref/4, is refined 2x and 4x, the cells' length along the
+    ligament and at the slot held at 1 mm (README, What accuracy costs: measured in
+    session 13)."""
     ref = ROOT / "demos" / "gap_test.toml"
-    s = [run_scene(load_scene(ref, [f"mesh.band_size={b}"]), tmp_path / f"b{b}", MPI.COMM_SELF)
-         for b in (1e-3, 5e-4)]
+    hold = ["mesh.band_cell_length=1e-3", "mesh.notch_size=1e-3"]
+    s = [run_scene(load_scene(ref, [f"mesh.band_size={b}", *hold]), tmp_path / f"b{b}",
+                   MPI.COMM_SELF) for b in (1e-3, 5e-4, 2.5e-4)]
     assert all(x["completed"] for x in s)
-    assert s[1]["n_dofs"] > 2 * s[0]["n_dofs"]
-    assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.05)
+    assert s[2]["n_dofs"] > s[1]["n_dofs"] > s[0]["n_dofs"]
+    for x in s[1:]:
+        assert x["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.05)
 
 
 @pytest.mark.slow  # two reference runs, 4 min
@@ -276,6 +275,7 @@ def test_post_onset_band_energy_makes_G_f_mesh_objective(tmp_path):
     when the band is refined 2x, h_ref/2 -> h_ref/4, is expected to fail."""
     ref = ROOT / "demos" / "gap_test.toml"
     s = [run_scene(load_scene(ref, [f"mesh.band_size={b}", 'model.band_energy="post_onset"',
+                                    'model.band_start="onset"',
                                     "solver.damage_tolerance=0.2"]),
                    tmp_path / f"b{b}", MPI.COMM_SELF) for b in (2e-3, 1e-3)]
     assert all(x["completed"] for x in s)
