@@ -251,15 +251,15 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     assert min(s["dissipated_matrix_J"], s["dissipated_yarn_J"]) > 0  # both broke
 
 
-@pytest.mark.slow  # three reference runs, about an hour
+@pytest.mark.slow  # three reference runs, about two hours serially
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
-    """Reference scene (each law's band branch from the crack-row point's peak): G_f
-    within 5% when its band, h_ref/4, is refined 2x and 4x, the cells' length along the
-    ligament and at the slot held at 1 mm (README, What accuracy costs: measured in
-    session 13)."""
+    """Reference scene (each law's band branch from the crack-row point's peak, cells
+    0.5 mm long along the ligament and at the slot): G_f within 5% when its band, h_ref/4,
+    is refined 2x and 4x. Measured in session 13 on the quick scene's far field with
+    these cells: +0.4% and >= -2.8%; with 1 mm cells h_ref/16 gave -7.5% or less (README,
+    What accuracy costs). The reference scene's own /8 and /16 were not run."""
     ref = ROOT / "demos" / "gap_test.toml"
-    hold = ["mesh.band_cell_length=1e-3", "mesh.notch_size=1e-3"]
-    s = [run_scene(load_scene(ref, [f"mesh.band_size={b}", *hold]), tmp_path / f"b{b}",
+    s = [run_scene(load_scene(ref, [f"mesh.band_size={b}"]), tmp_path / f"b{b}",
                    MPI.COMM_SELF) for b in (1e-3, 5e-4, 2.5e-4)]
     assert all(x["completed"] for x in s)
     assert s[2]["n_dofs"] > s[1]["n_dofs"] > s[0]["n_dofs"]
