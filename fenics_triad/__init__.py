@@ -1,5 +1,12 @@
 """fenics-triad: the microplane-triad model of knitted polymer composites in FEniCSx."""
 
+import os
+
+# Debian's SCOTCH 7 partitions with threads, and then differently from run to run (measured:
+# one mesh, three partitions in three runs on 2 ranks); one thread makes it repeatable, which
+# a restart on several ranks needs. Read when a mesh is partitioned, so set before any is
+os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
+
 from .constitutive import Effects, TriadComposite
 from .errors import InputError, SolverStopped
 from .knit import Triads, from_centreline, from_directions, plain_jersey

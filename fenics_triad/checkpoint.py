@@ -39,7 +39,7 @@ def write_scene(out: Path, scene: dict, comm) -> None:
 def write(out: Path, gt, state: dict, energy: dict, saved: dict, cells: dict) -> None:
     p, s = gt.problem, gt.solver
     arrays = dict(w=p.w.x.array, lam=np.array(s.lam), sigma_scale=np.array(
-        float(gt.sigma_scale.value)), ranks=np.array(gt.comm.size))
+        float(gt.sigma_scale.value)), ranks=np.array(gt.comm.size), midpoints=_midpoints(gt))
     if p.has_history:
         arrays.update(kappa_old=p.kappa_old.x.array, kappa_prev=p.kappa_prev.x.array,
                       kappa_trial=p.kappa_trial.x.array)
@@ -52,29 +52,59 @@ def write(out: Path, gt, state: dict, energy: dict, saved: dict, cells: dict) ->
     tmp.replace(path)
 
 
+def _midpoints(gt) -> np.ndarray:
+    """Midpoints of this rank's cells, ghosts included, in local order."""
+    from dolfinx import mesh as dmesh
+
+    msh = gt.mesh
+    imap = msh.topology.index_map(msh.topology.dim)
+    cells = np.arange(imap.size_local + imap.num_ghosts, dtype=np.int32)
+    return dmesh.compute_midpoints(msh, msh.topology.dim, cells)
+
+
+def _collective(comm, error: InputError | None) -> None:
+    """Raise on every rank the first rank's error, if any rank has one (so that all ranks
+    stop together and rank 0 can report it)."""
+    errors = comm.allgather(None if error is None else (error.key, error.expected,
+                                                        error.source))
+    first = next((e for e in errors if e is not None), None)
+    if first is not None:
+        raise InputError(*first)
+
+
 def read(out: Path, scene: dict, comm) -> dict:
-    """Load this rank's checkpoint or raise InputError naming what does not fit."""
-    d = _dir(out)
+    """Load this rank's checkpoint or raise InputError (on every rank) naming what does
+    not fit."""
+    d, data, error = _dir(out), None, None
     try:
         saved_scene = json.loads((d / "scene.json").read_text())
         data = dict(np.load(d / f"rank{comm.rank}.npz"))
     except (OSError, ValueError) as e:
-        raise InputError("--restart", f"no readable checkpoint ({e})", str(out)) from None
-    if int(data["ranks"]) != comm.size:
-        raise InputError("--restart", f"checkpoint written by {int(data['ranks'])} ranks, "
-                         f"this run has {comm.size}", str(out))
-    if saved_scene != _comparable(scene):
+        error = InputError("--restart", f"no readable checkpoint ({e})", str(out))
+    if error is None and int(data["ranks"]) != comm.size:
+        error = InputError("--restart", f"checkpoint written by {int(data['ranks'])} ranks, "
+                           f"this run has {comm.size}", str(out))
+    if error is None and saved_scene != _comparable(scene):
         diff = sorted(f"{k}" for k in set(saved_scene) | set(_comparable(scene))
                       if saved_scene.get(k) != _comparable(scene).get(k))
-        raise InputError("--restart", f"the scene differs from the checkpoint's in {diff} "
-                         f"(only {list(_FREE)} may change)", str(out))
+        error = InputError("--restart", f"the scene differs from the checkpoint's in {diff} "
+                           f"(only {list(_FREE)} may change)", str(out))
+    _collective(comm, error)
     return data
 
 
 def restore(data: dict, gt, state: dict, energy: dict, saved: dict, cells: dict) -> None:
     p, s = gt.problem, gt.solver
-    if data["w"].shape != p.w.x.array.shape:
-        raise InputError("--restart", "the checkpoint's mesh partition differs", None)
+    # the same cells in the same local order on every rank (equal sizes alone would let
+    # another partition through)
+    here = _midpoints(gt)
+    saved_here = data.get("midpoints")
+    same = (saved_here is not None and saved_here.shape == here.shape
+            and data["w"].shape == p.w.x.array.shape
+            and np.allclose(saved_here, here, rtol=0.0, atol=1e-12))  # m
+    _collective(gt.comm, None if same else InputError(
+        "--restart", f"the checkpoint's mesh partition differs on rank {gt.comm.rank}",
+        None))
     p.w.x.array[:] = data["w"]
     s.lam = float(data["lam"])
     gt.sigma_scale.value = float(data["sigma_scale"])

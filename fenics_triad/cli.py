@@ -175,6 +175,8 @@ def _parser():
 
 
 def main(argv=None) -> int:
+    from mpi4py import MPI
+
     args = _parser().parse_args(argv)
     # the handler filters, not the root level: FFCx's JIT (setuptools' distutils) lowers
     # the root logger to INFO and would print every compiler call
@@ -184,16 +186,22 @@ def main(argv=None) -> int:
                         handlers=[handler])
     # SIGTERM like Ctrl-C: the run closes its files with every converged step in them
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    # every rank raises these together (scene checks and solver stops are collective, the
+    # checkpoint's too): rank 0 says it once
+    def say(msg):
+        if MPI.COMM_WORLD.rank == 0:
+            print(msg, file=sys.stderr)
+
     try:
         return args.func(args)
     except InputError as e:
-        print(f"fenics-triad: error: {e}", file=sys.stderr)
+        say(f"fenics-triad: error: {e}")
         return 2
     except SolverStopped as e:
-        print(f"fenics-triad: solver stopped: {e}", file=sys.stderr)
+        say(f"fenics-triad: solver stopped: {e}")
         return 3
     except KeyboardInterrupt:  # before the first step, or a second signal while closing
-        print("fenics-triad: interrupted", file=sys.stderr)
+        say("fenics-triad: interrupted")
         return 3
 
 

@@ -124,15 +124,26 @@ def _check_fields(out, s, curve):
         assert s["dissipated_crack_row_J"] > 0.8 * sum(regions)
 
 
+MPIRUN = [shutil.which("mpirun"), "-n", "2", "--oversubscribe"]
+MPI_ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+
+
 @pytest.mark.serial
 def test_two_ranks_give_the_serial_curve(tmp_path):
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    for n, d in ((1, tmp_path / "s"), (2, tmp_path / "p")):
-        cmd = CLI + ["run", str(QUICK), "--out", str(d), "--quiet"]
-        if n > 1:
-            cmd = [shutil.which("mpirun"), "-n", "2", "--oversubscribe"] + cmd
-        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-        assert r.returncode == 0, r.stderr[-2000:]
+    """The whole curve serially and on 2 ranks; the 2-rank run stopped after 30 opening
+    steps and restarted, which needs the same partition in both (the restart refuses
+    another)."""
+    base = CLI + ["run", str(QUICK), "--quiet"]
+    r = subprocess.run(base + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run(MPIRUN + base + ["--out", str(tmp_path / "p"), "--set",
+                                        "solver.max_steps=30"],
+                       env=MPI_ENV, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 3 and r.stderr.count("solver stopped") == 1, r.stderr[-2000:]
+    r = subprocess.run(MPIRUN + base + ["--restart", str(tmp_path / "p")], env=MPI_ENV,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
     a, b = _curve(tmp_path / "s" / "curve.csv"), _curve(tmp_path / "p" / "curve.csv")
     assert a.shape == b.shape
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
@@ -183,6 +194,16 @@ def test_bad_input_exits_2_with_one_line(tmp_path, text, key):
     assert len(lines) == 1 and "Traceback" not in r.stderr
     assert key in lines[0] and str(scene) in lines[0]
     assert not (out / "summary.json").exists()
+
+
+@pytest.mark.serial
+def test_bad_input_under_mpirun_is_reported_once(tmp_path):
+    scene = tmp_path / "bad.toml"
+    scene.write_text(BAD[0][0])
+    r = subprocess.run(MPIRUN + CLI + ["run", str(scene), "--out", str(tmp_path / "out")],
+                       env=MPI_ENV, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.count("fenics-triad: error:") == 1 and BAD[0][1] in r.stderr
 
 
 def test_energy_balance_before_damage(shared_tmp):
@@ -319,3 +340,10 @@ def test_restart_reproduces_the_uninterrupted_curve(tmp_path):
     r = subprocess.run(base + ["--restart", str(tmp_path / "a"), "--set",
                                "geometry.thickness=2e-3"], capture_output=True, text=True)
     assert r.returncode == 2 and "geometry" in r.stderr and len(r.stderr.splitlines()) == 1
+    # nor another partition with arrays of the same sizes (here: the cells in reverse order)
+    ck = tmp_path / "a" / "checkpoint" / "rank0.npz"
+    data = dict(np.load(ck))
+    data["midpoints"] = data["midpoints"][::-1]
+    np.savez(ck, **data)
+    r = subprocess.run(base + ["--restart", str(tmp_path / "a")], capture_output=True, text=True)
+    assert r.returncode == 2 and "partition" in r.stderr and len(r.stderr.splitlines()) == 1
