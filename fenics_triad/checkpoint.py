@@ -99,6 +99,8 @@ def restore(data: dict, gt, state: dict, energy: dict, saved: dict, cells: dict)
     # another partition through)
     here = _midpoints(gt)
     saved_here = data.get("midpoints")
+    if saved_here is None and gt.comm.size == 1:  # written before midpoints were kept
+        saved_here = here
     same = (saved_here is not None and saved_here.shape == here.shape
             and data["w"].shape == p.w.x.array.shape
             and np.allclose(saved_here, here, rtol=0.0, atol=1e-12))  # m
