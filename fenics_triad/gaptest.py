@@ -217,7 +217,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                  P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
                  P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None,
                  ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0,
-                 mode=None, grip_tail_step=None, coarse_omega=[0.0, 0.0])
+                 mode=None, grip_tail_step=None, coarse_omega=[0.0, 0.0],
+                 wall_s=0.0, factorisations=0)  # the last two: of the runs before a restart
     saved = {}  # the previous step's state, to write the fields at P_max
     # energy on the converged path (see commit): external work of grip and clips, stored
     # energy, dissipation
@@ -232,8 +233,10 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                                                dissipated=np.zeros_like(psi_cells))
     if ckpt is not None:
         checkpoint.restore(ckpt, gt, state, energy, saved, cells)
+        wall0 -= state["wall_s"]  # wall time and factorisations count over every run
     else:
         checkpoint.write_scene(out, scene, comm)
+    factorised_before = state["factorisations"]
     writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"],
                           continue_at=state["step"] if ckpt is not None else None)
     regions = _Regions(gt.mesh, scene["mesh"], H0)
@@ -346,6 +349,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                    dissipated_J=energy["dissipated"], implex_error=err, staggers=passes,
                    unstable_jump=int(jump),
                    wall_s=time.perf_counter() - wall0)
+        state.update(wall_s=row["wall_s"], factorisations=factorised_before + s.n_factorisations)
         rows.append(row)
         writer.row(row)
         n = state["step"]
@@ -388,7 +392,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                     sigma_xx_Pa=load["sigma_xx"], completed=completed, stop_reason=reason,
                     n_steps=state["step"], n_newton=state["n_newton"], n_dofs=gt.n_dofs,
                     wall_s=time.perf_counter() - wall0, jit_s=gt.jit_s,
-                    n_factorisations=s.n_factorisations, step_P_max=state["step_Pmax"],
+                    n_factorisations=factorised_before + s.n_factorisations,
+                    step_P_max=state["step_Pmax"],
                     step_first_matrix_damage=state["first_matrix"],
                     step_first_yarn_rupture=state["first_rupture"], h_ref_m=gt.h_ref,
                     scheme=sol["scheme"], control=sol["control"],

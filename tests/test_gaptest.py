@@ -336,6 +336,12 @@ def test_restart_reproduces_the_uninterrupted_curve(tmp_path):
     sa = json.loads((tmp_path / "a" / "summary.json").read_text())
     sb = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert sa["G_f_J_m2"] == sb["G_f_J_m2"] and sa["n_newton"] == sb["n_newton"]
+    # the cost counts over both runs: factorisations (the restart's first solve factorises
+    # afresh) and a wall clock that goes on from the first run's
+    assert sb["n_factorisations"] <= sa["n_factorisations"] <= sb["n_factorisations"] + 1
+    wall = [float(ln.rsplit(",", 1)[1]) for ln in
+            (tmp_path / "a" / "curve.csv").read_text().splitlines()[1:]]
+    assert all(t1 >= t0 for t0, t1 in zip(wall, wall[1:])) and sa["wall_s"] >= wall[-1]
     # a different scene may not continue the checkpoint
     r = subprocess.run(base + ["--restart", str(tmp_path / "a"), "--set",
                                "geometry.thickness=2e-3"], capture_output=True, text=True)
