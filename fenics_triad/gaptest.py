@@ -218,6 +218,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                  P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None,
                  ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0,
                  mode=None, grip_tail_step=None, coarse_omega=[0.0, 0.0],
+                 hold_passes=False,
                  wall_s=0.0, factorisations=0)  # the last two: of the runs before a restart
     saved = {}  # the previous step's state, to write the fields at P_max
     # energy on the converged path (see commit): external work of grip and clips, stored
@@ -567,7 +568,12 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
         mode = state["mode"]
         w0 = p.w.x.array.copy()
         lam0 = s.lam
-        cuts, err_cut, stag_cut, spent = 0, math.inf, math.inf, 0
+        # after a step whose passes halving did not settle, unsettled passes are finished
+        # at once (the jump rule) rather than cut first: cutting again only to grow back
+        # locked the step size for the rest of a run (0 kPa, reference scene: 0.05 um)
+        held = state["hold_passes"]
+        cuts, err_cut, stag_cut, spent = 0, math.inf, (0.0 if held else math.inf), 0
+        by_jump_rule = False
         while True:
             # IMPL-EX predictor from the last converged state (a step or its retry)
             p.extrapolate(0.0 if dtau_prev is None else dtau / dtau_prev)
@@ -606,7 +612,8 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
                         ok = within(err_pred)
                         # passes that do not settle: the same rule
                         settled = err <= sol["stagger_tolerance"] or err > 0.75 * stag_cut
-                        if ok and settled and err > sol["stagger_tolerance"]:
+                        by_jump_rule = ok and settled and err > sol["stagger_tolerance"]
+                        if by_jump_rule:
                             # a jump that no smaller step resolves: its passes go on at this
                             # control to the state it jumps to (fewer, settled steps)
                             res, err, more = _finish_jump(s, p, tau + dtau, mode, sol, res, err)
@@ -627,7 +634,7 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
             s.lam = lam0
             cuts += 1
             dtau *= 0.5 if res.converged else 0.25
-            log.debug("step cut (%s), step %.3g", res.reason, dtau)
+            log.debug("step %d cut (%s), step size %.3g", state["step"] + 1, res.reason, dtau)
             if dtau < sol["min_step"]:
                 if mode == "opening" and _in_tail(state, sol):
                     # the last of the ligament: the opening gauges no longer control the
@@ -650,7 +657,8 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
         grow = 2.0 if err_pred == 0 else min(2.0, max(0.5, 0.9 * tol / err_pred))
         dtau = min(sol["max_step"], dtau * grow)
         state.update(tau=tau, dtau=dtau, dtau_prev=dtau_prev,
-                     opening_steps=state["opening_steps"] + 1)
+                     opening_steps=state["opening_steps"] + 1,
+                     hold_passes=by_jump_rule and (held or stag_cut < math.inf))
         save_checkpoint()
         if state["P_max"] > 0 and state["step_Pmax"] < state["step"] and \
                 P < sol["stop_force_fraction"] * state["P_max"] and \

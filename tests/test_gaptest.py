@@ -1,5 +1,6 @@
 import csv
 import json
+import logging
 import os
 import shutil
 import subprocess
@@ -227,7 +228,6 @@ def test_energy_balance_before_damage(shared_tmp):
 
 
 @pytest.mark.serial
-@pytest.mark.serial
 def test_halving_the_step_tolerance_moves_P_max_and_G_f_below_2_percent(tmp_path):
     """The method's own error (issue: < 2% when its step is halved), quick scene, from the
     default tolerance 0.1 (measured: P_max -0.02%, G_f +0.08%)."""
@@ -238,6 +238,39 @@ def test_halving_the_step_tolerance_moves_P_max_and_G_f_below_2_percent(tmp_path
     assert s[1]["n_steps"] > s[0]["n_steps"]  # the tolerance did shorten the steps
     assert s[1]["P_max_N"] == pytest.approx(s[0]["P_max_N"], rel=0.02)
     assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.02)
+
+
+def test_passes_that_halving_does_not_settle_are_not_cut_again(tmp_path, monkeypatch, caplog):
+    """Staggered passes whose change halving the step does not reduce are finished at the
+    step (the jump rule), and the next step is not cut for them again: cutting every
+    step and growing back locked the step size (reference scene, 0 kPa: 47 of 60 steps
+    at 0.05 um). Made visible here by passes that never report settling."""
+    from fenics_triad.solver import BorderedNewton
+    real = BorderedNewton.stagger
+
+    def unsettled(self, *args, **kwargs):
+        res, err, passes = real(self, *args, **kwargs)
+        return res, (max(err, 0.1) if passes else err), passes
+
+    monkeypatch.setattr(BorderedNewton, "stagger", unsettled)
+    caplog.set_level(logging.DEBUG, logger="fenics_triad.gaptest")
+    scene = load_scene(QUICK, ['solver.scheme="staggered"', "solver.max_steps=80"])
+    s = run_scene(scene, tmp_path / "s", MPI.COMM_SELF)
+    assert s["n_steps"] >= 80  # the run went on
+    cut = {int(m.split()[1]) for m in caplog.messages
+           if m.startswith("step ") and "staggering error" in m}
+    with open(tmp_path / "s" / "curve.csv") as fh:
+        rows = {int(r["step"]): r for r in csv.DictReader(fh)}
+    tol = scene["solver"]["stagger_tolerance"]
+
+    def unsettled_at(n):  # accepted with its passes unsettled: by the jump rule
+        return float(rows[n]["implex_error"]) > tol
+
+    # a step is cut for its passes only after a step whose passes settled
+    assert cut and all(not unsettled_at(n - 1) for n in cut), sorted(cut)
+    # and steps after a jump went on at their size (before: each was cut, once)
+    held = [n for n in rows if n - 1 in rows and unsettled_at(n - 1) and unsettled_at(n)]
+    assert len(held) > 20
 
 
 @pytest.mark.parametrize("axis", ["strain", "opening"])
