@@ -311,7 +311,7 @@ def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     0.5 mm long along the ligament and at the slot): G_f within 5% when its band, h_ref/4,
     is refined 2x and 4x. Measured in session 13 on the quick scene's far field with
     these cells: +0.4% and >= -2.8%; on this scene in session 14 (runs stopped after the
-    peak): >= +0.8% and >= -2.3%; with 1 mm cells h_ref/16 gave -7.5% or less (README,
+    peak): >= +0.6% and >= -2.5%; with 1 mm cells h_ref/16 gave -7.5% or less (README,
     What accuracy costs)."""
     ref = ROOT / "demos" / "gap_test.toml"
     s = [run_scene(load_scene(ref, [f"mesh.band_size={b}"]), tmp_path / f"b{b}",
