@@ -226,16 +226,17 @@ class TriadComposite:
     def triad_stress(self, H, k: int, omega=None):
         """Stress of triad k in global axes: eqs. (4)-(11), damaged by (18)."""
         n, m, l = self._frames[k]
-        e = triad_projections(H, n, m, l)
+        sigma = _to_global(self._triad_local_stress(triad_projections(H, n, m, l), k), n, m, l)
+        return sigma if omega is None else (1 - omega) * sigma
+
+    def _triad_local_stress(self, e, k: int):
+        """Triad k's undamaged stress in its frame from its strains e: eqs. (10)-(11)."""
         s_yar = _local_stress(self._C_yar, e)
         if self.effects.geometric_stage and self.triads.geometric[k]:
             alpha = geometric_switch(e[0], self.params.yarn_geometric.eps_sw)
             s_geo = _local_stress(self._C_geo, e)
-            s = [(1 - alpha) * g + alpha * y for g, y in zip(s_geo, s_yar)]  # eq. (10)
-        else:
-            s = s_yar  # eq. (11)
-        sigma = _to_global(s, n, m, l)
-        return sigma if omega is None else (1 - omega) * sigma
+            return [(1 - alpha) * g + alpha * y for g, y in zip(s_geo, s_yar)]  # eq. (10)
+        return s_yar  # eq. (11)
 
     def yarn_stress(self, H, omega_mu=None):
         """Eq. (12): sigma^yar = sum_mu w_mu sigma^mu."""
@@ -255,6 +256,38 @@ class TriadComposite:
         return phi.matrix * self.matrix_stress(H, omega_m) + phi.yarn * self.yarn_stress(
             H, omega_mu
         )
+
+    def secant_energies(self, H):
+        """The undamaged secant energy 1/2 sigma : H of each damage mechanism, in its share
+        of eq. (2) and (12): (phi_m psi_m, [phi_y w_mu psi_mu]).
+
+        Eqs. (14) and (18) scale each mechanism's stress by (1 - omega), so at a fixed
+        strain the secant energy 1/2 T : H is sum (1 - omega_k) of these and damage growing
+        from omega_n to omega releases sum (omega_k - omega_n,k) of them. A triad's is
+        sigma' : eps' / 2 in its own frame, which costs a sixth of the global contraction.
+        """
+        phi = self.params.volume_fraction
+        psi_m = 0.5 * phi.matrix * ufl.inner(isotropic_stress(self.params.matrix, H), H)
+        w = self.triads.weights
+        psi = []
+        for k, (n, m, l) in enumerate(self._frames):
+            e = triad_projections(H, n, m, l)
+            s = self._triad_local_stress(e, k)
+            # tensorial shears: sigma : H counts each off-diagonal pair twice
+            work = sum(s[a] * e[a] for a in range(3)) + 2 * sum(s[a] * e[a] for a in range(3, 6))
+            psi.append(0.5 * phi.yarn * float(w[k]) * work)
+        return psi_m, psi
+
+    def release(self, H, damage_n, damage):
+        """Secant energy that damage growing from ``damage_n`` to ``damage`` releases at the
+        strain H: sum (omega_k - omega_n,k) psi_k (:meth:`secant_energies`). With a
+        potential this is the dissipation of the growth at fixed strain; with the geometric
+        stage it is still >= 0 and grows only with damage, so it can steer a path."""
+        psi_m, psi = self.secant_energies(H)
+        (om_n, omu_n), (om, omu) = damage_n, damage
+        terms = [(om - om_n) * psi_m] if om is not None else []
+        terms += [(o - o_n) * p for o, o_n, p in zip(omu, omu_n, psi) if o is not None]
+        return sum(terms[1:], terms[0]) if terms else ufl.as_ufl(0.0)
 
     def mean_yarn_damage(self, omega_mu):
         """Weighted mean of the triads' damage, sum w_mu omega_mu."""

@@ -28,6 +28,7 @@ from .knit import plain_jersey
 from .mesh import BOTTOM, LEFT, RIGHT, TOP, gap_test_mesh
 from .output import ResultWriter, prepare_directory, signals_deferred
 from .parameters import load_parameters
+from .pathfollow import DissipationPath, PathSettings
 from .problem import TriadProblem, cell_widths, crack_band_ratio
 from .solver import BorderedNewton
 
@@ -102,7 +103,8 @@ class GapTest:
         t0 = time.perf_counter()
         self.problem = TriadProblem(msh, self.model, m["strain"], m["degree"],
                                     m["quadrature_degree"], sol["scheme"], ratio,
-                                    sol["damage_cap"], external if sxx else None)
+                                    sol["damage_cap"], external if sxx else None,
+                                    release=sol["control"] == "dissipation")
         self.jit_s = time.perf_counter() - t0
         u = ufl.split(self.problem.w)[0]
         self._clip_travel = compat.form(clip_travel(u)) if sxx else None
@@ -110,8 +112,31 @@ class GapTest:
         self.notch_gauge, control = self._opening_vectors()
         self.solver = BorderedNewton(self.problem, bcs, grip, control,
                                      sol["rtol"], sol["atol"], sol["max_iterations"])
+        self.path_settings = self._path_settings() if sol["control"] == "dissipation" else None
+        self._right_uy = None
         self.n_dofs = self.problem.W.dofmap.index_map.size_global * \
             self.problem.W.dofmap.index_map_bs
+
+    def _path_settings(self) -> PathSettings:
+        """Dissipation control's sizes: the largest step releases ``solver.release_step``
+        of one crack-row cell's fracture energy, and control switches to dissipation once
+        a step releases ``solver.release_switch`` of the ligament's (per unit thickness).
+
+        A crack-row cell's is h_ref x its length x the calibrated crack-row point's work to
+        rupture (the crack band keeps h x the band law's energy at h_ref x that)."""
+        sol, g, msh = self.scene["solver"], self.scene["geometry"], self.scene["mesh"]
+        per_area = self.h_ref * material_point.crack_row_fracture_work(
+            self.model, self.scene["model"]["strain"]) if self.model.effects.any_damage \
+            else 1.0
+        cell = per_area * (msh["band_cell_length"] or msh["band_size"])
+        ligament = per_area * (g["width"] - g["notch_length"])
+        return PathSettings(sol["initial_step"], sol["max_step"], sol["min_step"],
+                            release_cap=sol["release_step"] * cell,
+                            switch_release=min(sol["release_switch"] * ligament,
+                                               0.5 * sol["release_step"] * cell),
+                            target_iterations=sol["target_iterations"],
+                            max_iterations=min(sol["max_iterations"],
+                                               4 * sol["target_iterations"]))
 
     def _boundary_conditions(self):
         W, f = self.problem.W, self.facets
@@ -132,6 +157,21 @@ class GapTest:
             bcs.append(fem.dirichletbc(zero, dofs[0], Wu.sub(0)))
         grip = fem.locate_dofs_topological(Wu.sub(1), 1, top)
         return bcs, grip
+
+    #: relative nudge of u_y on the right half (x > 0) that breaks the left-right symmetry
+    SYMMETRY_NUDGE = 1e-3
+
+    def break_symmetry(self) -> None:
+        """Scale u_y by 1 + SYMMETRY_NUDGE at the free dofs with x > 0: the right crack tip
+        opens a little more than the left, so where the two are alike (a bifurcation of the
+        symmetric specimen) Newton takes the branch on which the right tip goes first."""
+        if self._right_uy is None:
+            W = self.problem.W
+            V, dofs = W.sub(0).sub(1).collapse()
+            x = V.tabulate_dof_coordinates()[:, 0]
+            dofs = np.asarray(dofs)[x > 1e-12]
+            self._right_uy = np.setdiff1d(dofs, self.solver.grip_dofs)
+        self.problem.w.x.array[self._right_uy] *= 1 + self.SYMMETRY_NUDGE
 
     def clip_travel(self) -> float:
         """int u_x ds over the right clips minus the left ones (m^2; 0 without sigma_xx)."""
@@ -240,14 +280,15 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     factorised_before = state["factorisations"]
     writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"],
                           continue_at=state["step"] if ckpt is not None else None)
-    regions = _Regions(gt.mesh, scene["mesh"], H0)
+    regions = _Regions(gt.mesh, scene["mesh"], H0, C0 / 2)
     if cells:
         writer.add_cell_field("dissipated_energy_J_m3",
                               lambda: cells["dissipated"].sum(axis=1) / regions.volume)
     sxx = load["sigma_xx"]
     rows = []
 
-    def save_checkpoint():
+    def save_checkpoint(arrays=None):
+        saved.update(arrays or {})
         checkpoint.write(out, gt, state, energy, saved, cells)
 
     def stored(w=None, kappa=None):
@@ -267,7 +308,8 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     def total(c):
         return comm.allreduce(float(c.sum()), op=MPI.SUM)
 
-    def commit(phase, res, err, cuts, passes=0, jump=False, unsettled=False):
+    def commit(phase, res, err, cuts, passes=0, jump=False, unsettled=False, control=None,
+               resolved=False):
         # energy along the converged path, each term by the trapezoid rule between steps
         # n and n+1: external work from the equilibrium reactions; dissipation
         # int Y d(omega) from the release Y(u) . (omega_n+1 - omega_n) at both ends,
@@ -292,7 +334,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         if p.has_history:
             ends_c = (cells["stored"] - stored(w=w_n), stored(kappa=kappa_n) - psi_c)
             ends = (total(ends_c[0]), total(ends_c[1]))
-        if p.has_history and not jump:
+        if p.has_history and not jump and not resolved:
             # the release at the step's two ends, psi(u, kappa_n) - psi(u, kappa_n+1) at u_n
             # and at u_n+1; ends that disagree by more than 3x (measured at most 2.5x on
             # resolved steps) mean the damage did not grow along the step but snapped at one
@@ -335,13 +377,16 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                 state["work"] += P * (s.lam - state["lam_max"])
             state["lam_max"] = s.lam
         om = oy = 0.0
+        dmg = None
         if p.has_history:
             dmg = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gt.model.triads))
             om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
             oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
             if gt.coarse is not None:
                 _watch_coarse_cells(gt, dmg, state)
-        row = dict(step=state["step"], phase=phase, displacement_m=s.lam, force_N=P,
+        tips = regions.crack_tips(dmg) if p.has_history else (0.0, 0.0)
+        row = dict(step=state["step"], phase=phase, control=control or state["mode"] or "grip",
+                   displacement_m=s.lam, force_N=P, crack_left_m=tips[0], crack_right_m=tips[1],
                    crack_opening_m=gt.notch_opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
                    * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
                    max_omega_matrix=om, max_omega_yarn=oy, work_J=state["work"],
@@ -427,7 +472,10 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                 commit("ramp", res, 0.0, 0)
                 state["ramp_done"] = i
                 save_checkpoint()
-        reason = _opening_phase(gt, scene, commit, state, save_checkpoint)
+        if gt.path_settings is not None:
+            reason = _dissipation_phase(gt, scene, commit, state, save_checkpoint, saved)
+        else:
+            reason = _opening_phase(gt, scene, commit, state, save_checkpoint)
         completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
@@ -451,14 +499,17 @@ class _Regions:
     |y| <= band_height/2, the rest of the specimen, and rows of band_size by distance
     from the crack line (cell midpoints)."""
 
-    def __init__(self, msh, mesh_scene: dict, thickness: float):
+    def __init__(self, msh, mesh_scene: dict, thickness: float, tip: float):
         from dolfinx import mesh as dmesh
         from dolfinx.fem import petsc as fem_petsc
 
         self.comm = msh.comm
         tdim = msh.topology.dim
         n = msh.topology.index_map(tdim).size_local
-        y = np.abs(dmesh.compute_midpoints(msh, tdim, np.arange(n, dtype=np.int32))[:, 1])
+        mid = dmesh.compute_midpoints(msh, tdim, np.arange(compat.num_local_cells(msh),
+                                                            dtype=np.int32))
+        self.n_cells, self.x, self.tip = len(mid), mid[:n, 0], tip
+        y = np.abs(mid[:n, 1])
         s, b = mesh_scene["band_size"], mesh_scene["band_height"] / 2
         self.row = y < s / 2
         self.band = (y <= b) & ~self.row
@@ -468,6 +519,19 @@ class _Regions:
         vec = fem_petsc.assemble_vector(compat.form(ufl.TestFunction(V0) * ufl.dx(domain=msh)))
         self.volume = vec.array_r[compat.cell_dofs(V0)[:n, 0]] * thickness  # m^3
         vec.destroy()
+
+    def crack_tips(self, dmg: np.ndarray) -> tuple[float, float]:
+        """Crack length (m) from each notch tip, left and right: the farthest crack-row
+        cell whose matrix is cracked (damage >= 0.9 at every point; yarns may still
+        bridge it), its midpoint's distance from the tip; 0 where none is."""
+        d = dmg.reshape(self.n_cells, -1, dmg.shape[1])[: self.row.size]
+        broken = self.row & (d[..., 0].min(axis=1) >= 0.9)
+        out = []
+        for side in (-1.0, 1.0):
+            x = side * self.x[broken & (side * self.x > 0)]
+            reach = float(x.max()) - self.tip if x.size else 0.0
+            out.append(self.comm.allreduce(max(reach, 0.0), op=MPI.MAX))
+        return out[0], out[1]
 
     def split(self, dissipated: np.ndarray) -> dict:
         """Summary keys: the dissipation (J) of the matrix and of the yarns, in each region
@@ -673,3 +737,46 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
                                 f"before separation (force {P:.4g} N)")
     raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")
 
+
+
+def _dissipation_phase(gt: GapTest, scene, commit, state, save_checkpoint, saved) -> str:
+    """Opening phase under dissipation control (solver.control = "dissipation"): opening
+    control until a step releases solver.release_switch of the ligament's fracture energy,
+    then steps of released secant energy (pathfollow.py), back to opening control where a
+    crack arrests, and the last of the ligament under grip control."""
+    s, sol, load = gt.solver, scene["solver"], scene["loading"]
+    path = DissipationPath(s, gt.path_settings, perturb=gt.break_symmetry)
+    if state.get("path") is not None:  # a restart
+        path.restore(state["path"], saved)
+    while state["opening_steps"] < sol["max_steps"]:
+        opening_n = s.opening()
+        try:
+            out = path.step()
+        except SolverStopped:
+            if path.mode == "grip" or not _in_tail(state, sol):
+                raise
+            # the last of the ligament: no control but the grip's finds the path (the
+            # opening gauges are broken through); finish as the testing machine does
+            log.warning("tail under grip control from step %d (P = %.3g N)", state["step"],
+                        state["P_prev"])
+            state["grip_tail_step"] = state["step"]
+            path.to_grip(sol["initial_step"])
+            continue
+        jump = out.mode == "jump"
+        P = commit("opening", out.result, 0.0, out.cuts, control="grip" if jump else out.mode,
+                   resolved=not jump, jump=jump)
+        path.accepted(out, s.opening() - opening_n)
+        state.update(opening_steps=state["opening_steps"] + 1, mode=path.mode,
+                     path=path.state())
+        save_checkpoint(path.trail_arrays())
+        if state["P_max"] > 0 and state["step_Pmax"] < state["step"] and \
+                P < sol["stop_force_fraction"] * state["P_max"] and \
+                state["first_rupture"] is not None:
+            return "separation"
+        if abs(s.lam) > load["max_grip_travel"]:
+            e = gt.model.effects
+            if not (e.yarn_axial_damage or e.yarn_transverse_damage):
+                return "grip travel reached"
+            raise SolverStopped(f"grip travel {s.lam:.4g} m > loading.max_grip_travel "
+                                f"before separation (force {P:.4g} N)")
+    raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")

@@ -20,8 +20,8 @@ from . import compat
 from .constitutive import Effects, TriadComposite
 from .knit import Triads
 
-__all__ = ["PointModel", "PointResult", "crack_row_cohesive_law", "crack_row_path",
-           "crack_row_peak_history", "crack_row_work", "evaluate"]
+__all__ = ["PointModel", "PointResult", "crack_row_cohesive_law", "crack_row_fracture_work",
+           "crack_row_path", "crack_row_peak_history", "crack_row_work", "evaluate"]
 
 
 @dataclasses.dataclass
@@ -249,3 +249,12 @@ def crack_row_cohesive_law(pm: PointModel, pm_elastic: PointModel, band_ratio: f
     w = h * (lam - 1)
     w_c = np.maximum(w - h * (np.interp(t, t_el[:stop], lam_el[:stop]) - 1), 0.0)
     return t, w, w_c
+
+
+def crack_row_fracture_work(model: TriadComposite, measure: str = "hencky",
+                            e_end: float = 1.5, n: int = 3001) -> float:
+    """Work per volume (J/m^3) to rupture the calibrated (r = 1) crack-row point of
+    ``model``: :func:`crack_row_work` of its laws as calibrated, for a strain path in
+    ``measure``. Times h_ref it is the crack band's fracture energy per crack area."""
+    calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane)
+    return crack_row_work(PointModel(calibrated, measure=measure), 1.0, e_end, n)

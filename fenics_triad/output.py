@@ -24,7 +24,8 @@ from .errors import InputError
 __all__ = ["CURVE_COLUMNS", "ResultWriter", "prepare_directory", "signals_deferred"]
 
 CURVE_COLUMNS = [
-    "step", "phase", "displacement_m", "force_N", "crack_opening_m", "sigma_xx_Pa",
+    "step", "phase", "control", "displacement_m", "force_N", "crack_opening_m",
+    "crack_left_m", "crack_right_m", "sigma_xx_Pa",
     "newton_iterations", "cuts", "max_omega_matrix", "max_omega_yarn", "work_J",
     "work_path_J", "external_work_J", "stored_energy_J", "dissipated_J", "implex_error",
     "staggers", "unstable_jump", "wall_s",

@@ -74,6 +74,19 @@ def _broken(damage, cap):
     return ufl.ge(low, cap)
 
 
+def _capped(damage, cap):
+    om, omu = damage
+    return (None if om is None else ufl.min_value(om, cap),
+            [None if o is None else ufl.min_value(o, cap) for o in omu])
+
+
+def _where(broken, value, broken_value):
+    """value at intact points, broken_value() at broken ones (no condition: value)."""
+    if broken is None:
+        return value
+    return ufl.conditional(broken, broken_value(), value)
+
+
 def _linear_strain(u, e33=None):
     """sym(grad u), 3 x 3 (plane stress: e33 as its 33 component)."""
     if e33 is None:
@@ -96,11 +109,13 @@ class TriadProblem:
         damage_cap: damage is capped at this value in residual and Jacobian (1 - cap is
             the residual stiffness of broken points).
         external: callable v -> linear form of the external load (dead load).
+        release: ("implicit") also compile the released secant energy of the step and its
+            derivative, the constraint of dissipation control.
     """
 
     def __init__(self, msh, model: TriadComposite, measure="hencky", degree=1,
                  quadrature_degree=1, scheme="implex", band_ratio=None,
-                 damage_cap=0.999999, external=None):
+                 damage_cap=0.999999, external=None, release=False):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme: expected one of {SCHEMES}, got {scheme!r}")
         self.mesh, self.model, self.scheme, self.measure = msh, model, scheme, measure
@@ -127,6 +142,7 @@ class TriadProblem:
 
         nh = model.n_history
         K = len(model.triads)
+        self.release_form = self.release_gradient = None
         if nh:
             Q = compat.quadrature_space(msh, quadrature_degree, nh)
             self.kappa_old = fem.Function(Q, name="kappa_old")
@@ -136,25 +152,53 @@ class TriadProblem:
             self._q_index = (compat.cell_dofs(Q)[:, :, None] * nh + np.arange(nh)).reshape(
                 compat.cell_dofs(Q).shape[0], -1)
             self.kappa_new = np.zeros_like(self.kappa_old.x.array)
-            kappa_impl = model.history_update(self.H, self.kappa_old)
-            kappa = kappa_impl if scheme == "implicit" else self.kappa_trial
-            dmg = model.damage(kappa, r, measure)
             cap = damage_cap
-            dmg_t = (None if dmg[0] is None else ufl.min_value(dmg[0], cap),
-                     [None if o is None else ufl.min_value(o, cap) for o in dmg[1]])
-            # history fixed in the forms only: with implicit damage the condition would
-            # depend on itself
-            self.broken = _broken(dmg_t, cap) if scheme != "implicit" else None
-            if self.broken is not None:  # a broken point keeps its history (see below)
-                kappa_impl = ufl.conditional(self.broken, self.kappa_trial, kappa_impl)
-            self._kappa_expr = compat.expression(kappa_impl, self.q_points)
+            if scheme == "implicit":
+                # kappa = max(lower, min(drive(H(u)), upper)): lower = kappa_n, upper = inf
+                # is the implicit history max(kappa_n, drive); bounds set per point hold
+                # a point at kappa_n or let it follow its drive (HistoryBounds, solver.py)
+                self.kappa_lower = fem.Function(Q, name="kappa_lower")
+                self.kappa_upper = fem.Function(Q, name="kappa_upper")
+                self.free_history()
+                drive = model.driving_strains(self.H)
+                kappa = ufl.as_vector([ufl.max_value(self.kappa_lower[i],
+                                                     ufl.min_value(d, self.kappa_upper[i]))
+                                       for i, d in enumerate(drive)])
+                self._drive_expr = compat.expression(ufl.as_vector(drive), self.q_points)
+            else:
+                kappa = self.kappa_trial
+            dmg = model.damage(kappa, r, measure)
+            dmg_t = _capped(dmg, cap)
+            # a point where every mechanism is at the cap is broken (below). IMPL-EX: by
+            # the history in the forms; implicit: by the step's start, so the condition
+            # does not depend on the state it switches
+            dmg_n = _capped(model.damage(self.kappa_old, r, measure), cap)
+            self.broken = _broken(dmg_n if scheme == "implicit" else dmg_t, cap)
+            if scheme != "implicit":
+                kappa_impl = model.history_update(self.H, self.kappa_old)
+                if self.broken is not None:  # a broken point keeps its history
+                    kappa_impl = ufl.conditional(self.broken, self.kappa_trial, kappa_impl)
+                self._kappa_expr = compat.expression(kappa_impl, self.q_points)
             om, omu = model.damage(self._kappa_eval, r, measure)
             self._damage_expr = compat.expression(
                 ufl.as_vector([om if om is not None else 0.0]
                               + [o if o is not None else 0.0 for o in omu]), self.q_points)
+            if release and scheme == "implicit":
+                # the secant energy the step's damage growth releases at the current state
+                # (dissipation control's constraint) and its derivative
+                rel = model.release(self.H, dmg_n, dmg_t)
+                self.release_form = compat.form(rel * self.dx)
+                self.release_gradient = compat.form(
+                    ufl.derivative(rel * self.dx, self.w, ufl.TestFunction(self.W)))
         else:
             dmg = dmg_t = (None, [None] * K)
             self.broken = None
+        # the secant energy's damage is kappa_trial's: the step's bookkeeping evaluates it
+        # at the histories of both ends (implicit: the forms' history depends on u)
+        dmg_psi, broken_psi = dmg_t, self.broken
+        if nh and scheme == "implicit":
+            dmg_psi = _capped(model.damage(self.kappa_trial, r, measure), damage_cap)
+            broken_psi = _broken(dmg_psi, damage_cap)
         self.damage = dmg
         # Residual and tangent share the capped damage (a residual stiffness of 1 - cap,
         # Abaqus' DMAX): with damage at exactly 1 a node inside a broken band floats and
@@ -184,11 +228,11 @@ class TriadProblem:
         # secant energy per unit thickness (J/m), the matrix's and the yarns': the stored
         # energy where a potential exists; damage growing at a fixed state releases it (the
         # dissipation). Per owned cell (a DG0 test function), to tell it by place
-        psi = 0.5 * ufl.inner(self.T, self.H)
+        psi = 0.5 * ufl.inner(model.stress(self.H, dmg_psi), self.H)
         psi_m = 0.5 * model.params.volume_fraction.matrix * ufl.inner(
-            model.matrix_stress(self.H, dmg_t[0]), self.H)
-        psi_m, psi_y = (self._where_intact(psi_m, lambda: 0.5 * ufl.inner(self._T_res, self._eps)),
-                        self._where_intact(psi - psi_m, lambda: 0.0))
+            model.matrix_stress(self.H, dmg_psi[0]), self.H)
+        psi_m, psi_y = (_where(broken_psi, psi_m, lambda: 0.5 * ufl.inner(self._T_res, self._eps)),
+                        _where(broken_psi, psi - psi_m, lambda: 0.0))
         self.stored_energy_form = None
         if model.has_potential or nh:
             V0 = compat.cell_vector_space(msh, 2)
@@ -208,12 +252,6 @@ class TriadProblem:
         self._damage_cap = damage_cap
         self._damage_memo = []
 
-    def _where_intact(self, value, broken_value):
-        """value at intact points, broken_value() at broken ones (no switch: value)."""
-        if self.broken is None:
-            return value
-        return ufl.conditional(self.broken, broken_value(), value)
-
     # -- history ---------------------------------------------------------------------
     @property
     def has_history(self) -> bool:
@@ -232,10 +270,51 @@ class TriadProblem:
             self.kappa_trial.x.array[:] = old + ratio * np.maximum(old - prev, 0.0)
 
     def update(self) -> None:
-        """Evaluate the implicit history of the current state into ``kappa_new``."""
-        if self.has_history:
-            vals = self._eval(self._kappa_expr)
-            self.kappa_new[self._q_index.ravel()] = vals.ravel()
+        """Evaluate the implicit history of the current state into ``kappa_new``
+        ("implicit": the history in the forms, kept from falling below kappa_n)."""
+        if not self.has_history:
+            return
+        if self.scheme == "implicit":
+            self.kappa_new[:] = np.maximum(self.kappa_old.x.array,
+                                           self.history_in_forms(self.drive_values()))
+            return
+        vals = self._eval(self._kappa_expr)
+        self.kappa_new[self._q_index.ravel()] = vals.ravel()
+
+    # -- the implicit history's bounds (scheme "implicit") ----------------------------
+    #: bound that leaves a point's history free (above any strain a point reaches)
+    UNBOUNDED = 1.0e6
+
+    def drive_values(self) -> np.ndarray:
+        """The driving strains of the current state, in the history's layout."""
+        out = np.empty_like(self.kappa_old.x.array)
+        out[self._q_index.ravel()] = self._eval(self._drive_expr).ravel()
+        return out
+
+    def history_in_forms(self, drive: np.ndarray) -> np.ndarray:
+        """The history the forms see for these driving strains: max(lower, min(drive, upper))."""
+        return np.maximum(self.kappa_lower.x.array,
+                          np.minimum(drive, self.kappa_upper.x.array))
+
+    def free_history(self) -> None:
+        """Every point's history max(kappa_n, drive): backward Euler."""
+        self.kappa_lower.x.array[:] = self.kappa_old.x.array
+        self.kappa_upper.x.array[:] = self.UNBOUNDED
+
+    def hold_history(self, mask: np.ndarray) -> None:
+        """Hold these components at kappa_n (unloading, whatever the drive)."""
+        self.kappa_lower.x.array[mask] = self.kappa_old.x.array[mask]
+        self.kappa_upper.x.array[mask] = self.kappa_old.x.array[mask]
+
+    def follow_history(self, mask: np.ndarray) -> None:
+        """Let these components follow their drive, below kappa_n too (loading)."""
+        self.kappa_lower.x.array[mask] = -self.UNBOUNDED
+        self.kappa_upper.x.array[mask] = self.UNBOUNDED
+
+    def history_mode(self) -> tuple[np.ndarray, np.ndarray]:
+        """(held, following) masks of the components whose bounds are set."""
+        lo, up = self.kappa_lower.x.array, self.kappa_upper.x.array
+        return (lo == up), (lo <= -self.UNBOUNDED)
 
     def damage_values(self, kappa: np.ndarray) -> np.ndarray:
         """Damage (omega_m, omega_mu...) at every local quadrature point for a history array
@@ -290,6 +369,8 @@ class TriadProblem:
             self.kappa_prev.x.array[:] = self.kappa_old.x.array
             self.kappa_old.x.array[:] = self.kappa_new
             self.kappa_trial.x.array[:] = self.kappa_new
+            if self.scheme == "implicit":
+                self.free_history()
 
     def secant_energy_cells(self) -> np.ndarray | None:
         """int 1/2 T : H dx over each owned cell at the current state and damage (per unit
@@ -319,7 +400,8 @@ class TriadProblem:
         broken."""
         v = self._eval(self._jacobian_expr)
         if self.broken is not None:  # broken points carry the linear residual law instead
-            omega = self.damage_values(self.kappa_trial.x.array).reshape(*v.shape, -1)
+            kappa = self.kappa_old if self.scheme == "implicit" else self.kappa_trial
+            omega = self.damage_values(kappa.x.array).reshape(*v.shape, -1)
             v = np.where(omega.min(axis=2) >= self._damage_cap, 1.0, v)
         return self.mesh.comm.allreduce(float(v.min()) if v.size else math.inf, op=MPI.MIN)
 

@@ -60,11 +60,14 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "band_start": "peak",  # each law's band branch from the crack-row point's peak | its onset
     },
     "solver": {
-        "scheme": "staggered",  # staggered | implex | implicit
-        "control": "crack_opening",  # crack_opening | grip
-        "initial_step": 2.0e-5,  # m of the control variable
+        "scheme": "staggered",  # staggered | implex | implicit: how damage is integrated
+        "control": "crack_opening",  # crack_opening | grip | dissipation (scheme implicit)
+        "initial_step": 2.0e-5,  # m of the control variable (opening, or grip)
         "min_step": 1.0e-9,  # m; a step cut below it stops the run (exit 3)
         "max_step": 2.0e-4,  # m
+        "release_step": 0.3,  # dissipation: largest step's release, of one crack-row cell's energy
+        "release_switch": 1.0e-4,  # dissipation control once a step releases this of the ligament's
+        "target_iterations": 4,  # dissipation: Newton iterations per step the step size aims at
         "damage_tolerance": 0.1,  # step control: max |omega_step - omega_predicted| target
         "stagger_tolerance": 1.0e-3,  # staggered: passes until max |delta omega| below this
         "max_staggers": 30,  # staggered: fixed-point passes per step before a cut
@@ -96,15 +99,16 @@ _CHOICES = {
     "model.band_energy": ("total", "post_onset"),
     "model.band_axis": ("opening", "strain"),
     "model.band_start": ("onset", "peak"),
-    "solver.scheme": ("implex", "staggered", "implicit"),
-    "solver.control": ("crack_opening", "grip"),
+    "solver.scheme": ("implicit", "implex", "staggered"),
+    "solver.control": ("dissipation", "crack_opening", "grip"),
 }
 _POSITIVE = {
     "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_length",
     "geometry.notch_width", "geometry.stitch_width", "geometry.stitch_height",
     "mesh.far_size", "mesh.band_size", "mesh.band_height", "loading.max_grip_travel",
     "solver.initial_step", "solver.min_step", "solver.max_step", "solver.damage_tolerance",
-    "solver.stagger_tolerance", "solver.rtol", "solver.atol",
+    "solver.stagger_tolerance", "solver.rtol", "solver.atol", "solver.release_step",
+    "solver.release_switch",
 }
 
 
@@ -183,6 +187,12 @@ def _check(s: dict, source: str) -> None:
     sol = s["solver"]
     if not sol["min_step"] <= sol["initial_step"] <= sol["max_step"]:
         raise InputError("solver.initial_step", "need min_step <= initial_step <= max_step",
+                         source)
+    if sol["control"] == "dissipation" and sol["scheme"] != "implicit":
+        raise InputError("solver.control", "dissipation control needs solver.scheme = "
+                         "\"implicit\" (the released energy is that of the implicit step)", source)
+    if not 1 <= sol["target_iterations"] <= sol["max_iterations"]:
+        raise InputError("solver.target_iterations", "must be in [1, solver.max_iterations]",
                          source)
     if s["model"]["dimension"] not in (2, 3):
         raise InputError("model.dimension", "expected 2 or 3", source)

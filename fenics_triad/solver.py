@@ -2,10 +2,27 @@
 
 The grip displacement lambda is an unknown beside the state w = w_0 + lambda g (g is 1
 on the moving grip's dofs). Each iteration solves two systems on one factorisation,
-d1 = -K^-1 (K g), d2 = -K^-1 R, and takes the load increment from a linear constraint:
+d1 = -K^-1 (K g) + g = dw/dlambda and d2 = -K^-1 R, and takes the load increment from
+the linearised constraint g(w) + h . (d2 + dlambda d1) = 0 (the bordered system
+[[K, K g], [h^T, h . g]] by two back-solves):
 
-- grip control: lambda = target;
-- crack-opening control: c . w = target, with c picking the opening at the notch.
+- ``grip``: lambda = target (reached along d1 from the last state: the first iterate
+  is the tangent's response to the grip's move, not a move of the grip's row alone);
+- ``opening``: c . w = target, with c picking the crack opening at the notch;
+- ``dissipation``: the secant energy that the step's damage growth releases at the
+  current state, D(w) = int sum (omega_k - omega_n,k) psi_k dx, equals the target
+  (energy-release control, Gutierrez 2004; Verhoosel, Remmers and Gutierrez 2009),
+  h = dD/dw from ufl.derivative. D only grows along a path, so it does not snap back
+  where the grip and the opening do.
+
+With the implicit scheme the history is max(kappa_n, drive(u)) at every iterate and
+the tangent is consistent. A point at the kink of that max can take turns loading and
+unloading from one iterate to the next (a cycle Newton does not leave); after
+``max_flips`` turns it follows its drive for the rest of the solve, and when the solve
+has converged the points whose history in the forms then differs from the one that
+will be committed (max(kappa_n, drive)) by more than ``history_tolerance`` in damage are
+switched (a point that followed its drive below kappa_n is held at kappa_n, a held
+point follows its drive) and the solve goes on, up to ``max_rounds`` times (HistoryBounds).
 
 A failed factorisation, a NaN/Inf or too many iterations is a failed step; the caller
 restores the last converged state and cuts the step.
@@ -16,16 +33,20 @@ from __future__ import annotations
 import dataclasses
 import logging
 
+from mpi4py import MPI
 from petsc4py import PETSc
 
 import numpy as np
+from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 
 from . import compat
 
-__all__ = ["BorderedNewton", "NewtonResult"]
+__all__ = ["MODES", "BorderedNewton", "HistoryBounds", "NewtonResult"]
 
 log = logging.getLogger(__name__)
+
+MODES = ("grip", "opening", "dissipation")
 
 
 @dataclasses.dataclass
@@ -34,6 +55,64 @@ class NewtonResult:
     iterations: int
     residual: float
     reason: str = ""
+    #: largest damage by which the converged history in the forms differs from the one
+    #: committed (implicit scheme; 0 elsewhere)
+    history_mismatch: float = 0.0
+
+
+class HistoryBounds:
+    """The implicit history's bounds during one solve (problem's ``hold_history`` /
+    ``follow_history``): which points cycle between loading and unloading, and whether
+    the converged history is the one the step will commit."""
+
+    def __init__(self, problem, max_flips: int = 2):
+        self.p, self.max_flips = problem, max_flips
+        problem.free_history()
+        self.flips = np.zeros(problem.kappa_old.x.array.size, dtype=np.int32)
+        self._loading = None
+
+    def observe(self) -> bool:
+        """Count the turns of each component at the current iterate; a component past
+        ``max_flips`` follows its drive from now on. True when bounds changed."""
+        p = self.p
+        loading = p.drive_values() > p.kappa_old.x.array
+        if self._loading is not None:
+            self.flips += loading != self._loading
+        self._loading = loading
+        held, following = p.history_mode()
+        cycling = (self.flips >= self.max_flips) & ~held & ~following
+        changed = p.mesh.comm.allreduce(bool(cycling.any()), op=MPI.LOR)
+        if changed:
+            # following (not holding, nor freezing in the state of the moment) measured
+            # fewest iterations on the gap test
+            p.follow_history(cycling)
+        return changed
+
+    def mismatch(self) -> tuple[float, float, np.ndarray]:
+        """How far the forms' history is from max(kappa_n, drive), in damage: (largest
+        where the forms' is lower than kappa_n (a point that healed), largest anywhere,
+        per point)."""
+        p = self.p
+        drive = p.drive_values()
+        forms = p.history_in_forms(drive)
+        kn = p.kappa_old.x.array
+        omega = p.damage_values(forms)
+        d = np.abs(p.damage_values(np.maximum(kn, drive)) - omega).max(axis=1) \
+            if drive.size else np.zeros(0)
+        heal = np.maximum(p.damage_values(kn) - omega, 0.0).max(axis=1) if drive.size \
+            else np.zeros(0)
+        comm = p.mesh.comm
+        worst = comm.allreduce(float(d.max()) if d.size else 0.0, op=MPI.MAX)
+        healed = comm.allreduce(float(heal.max()) if heal.size else 0.0, op=MPI.MAX)
+        return healed, worst, d
+
+    def switch(self, points: np.ndarray) -> None:
+        """At these points, held components follow their drive and following ones are held."""
+        p = self.p
+        comp = np.repeat(points, p.model.n_history)
+        held, following = p.history_mode()
+        p.follow_history(comp & held)
+        p.hold_history(comp & following)
 
 
 class BorderedNewton:
@@ -44,12 +123,27 @@ class BorderedNewton:
         bcs: homogeneous Dirichlet conditions on every constrained dof (grips).
         grip_dofs: local indices (in W) of the moving grip's dofs; g = 1 there.
         constraint: PETSc vector c for crack-opening control (None: grip control only).
+        rtol, atol: residual tolerances (relative to the unconstrained residual, absolute).
+        max_iterations: Newton iterations per solve.
+        release_rtol: dissipation control: |D - target| <= release_rtol target. The
+            released energy is the path's parameter, not a result: a percent of a step's
+            target changes nothing but that step's size.
+        max_flips: turns between loading and unloading after which a history component
+            follows its drive for the rest of the solve.
+        history_tolerance: largest damage by which the converged history in the forms
+            may differ from the one committed before the solve goes another round.
+        accept_mismatch: after ``max_rounds`` rounds, the largest such difference that
+            is still accepted (the state lags the committed history there by that much).
     """
 
     def __init__(self, problem, bcs, grip_dofs, constraint=None, rtol=1e-8, atol=1e-10,
-                 max_iterations=25):
+                 max_iterations=25, release_rtol=1e-2, max_flips=2, history_tolerance=1e-2,
+                 accept_mismatch=0.05, max_rounds=4):
         self.p, self.bcs = problem, list(bcs)
         self.rtol, self.atol, self.max_iterations = rtol, atol, max_iterations
+        self.release_rtol = release_rtol
+        self.max_flips, self.history_tolerance = max_flips, history_tolerance
+        self.accept_mismatch, self.max_rounds = accept_mismatch, max_rounds
         self.lam = 0.0
         problem.g.x.array[:] = 0.0
         problem.g.x.array[grip_dofs] = 1.0
@@ -58,6 +152,7 @@ class BorderedNewton:
         self.A = fem_petsc.create_matrix(problem.jacobian)
         self.b = fem_petsc.create_vector(problem.residual)
         self.bg, self.d1, self.d2 = self.b.duplicate(), self.b.duplicate(), self.b.duplicate()
+        self.h = self.b.duplicate()
         self._bc_rows = self._constrained_rows()
         self.gvec = compat.petsc_vec(problem.g)
         comm = problem.mesh.comm
@@ -87,25 +182,94 @@ class BorderedNewton:
         """c . w (the crack opening at the notch), 0 without a constraint vector."""
         return 0.0 if self.c is None else self.c.dot(compat.petsc_vec(self.p.w))
 
-    def _set_grip(self) -> None:
-        self.p.w.x.array[self.grip_dofs] = self.lam
+    def released(self) -> float:
+        """D(w): the secant energy released by the damage growth of the step (per unit
+        thickness in 2D), at the current state."""
+        return self.p.mesh.comm.allreduce(fem.assemble_scalar(self.p.release_form), op=MPI.SUM)
+
+    def _release_gradient(self):
+        with self.h.localForm() as hl:
+            hl.set(0.0)
+        fem_petsc.assemble_vector(self.h, self.p.release_gradient)
+        self.h.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return self.h
+
+    def _gap(self, target: float, mode: str) -> tuple[float, float]:
+        """(constraint value - target, its scale)."""
+        if mode == "grip":
+            return self.lam - target, max(abs(target), 1e-12)
+        if mode == "opening":
+            return self.opening() - target, max(abs(target), 1e-12)
+        return self.released() - target, abs(target)
+
+    def _merit(self, target, mode, rnorm, ref, gap, scale):
+        """(|R| / |R_unconstrained|)^2 + (constraint gap / target)^2 of the trial state
+        (its residual assembled), as a callable with ``start`` the current value."""
+        def merit():
+            trial_ref = self.b.norm()
+            r = self.b.copy()
+            fem_petsc.set_bc(r, self.bcs)
+            value = (r.norm() / max(trial_ref, 1e-300)) ** 2 + \
+                (self._gap(target, mode)[0] / scale) ** 2
+            r.destroy()
+            return value
+        merit.start = (rnorm / max(ref, 1e-300)) ** 2 + (gap / scale) ** 2
+        return merit
 
     # -- Newton ----------------------------------------------------------------------
-    def solve(self, target: float, mode: str = "grip", reuse: bool = False) -> NewtonResult:
-        """Iterate until R = 0 and the constraint holds (mode "grip" or "opening").
+    def solve(self, target: float, mode: str = "grip", reuse: bool = False,
+              max_iterations: int | None = None, history=None) -> NewtonResult:
+        """Iterate until R = 0 and the constraint of ``mode`` holds (MODES).
 
         ``reuse``: start from the last factorisation (modified Newton) and refactorise
         only when an iteration reduces the residual by less than 4x; for the small
         corrections of staggered passes the factorisation is most of the cost.
+
+        Implicit scheme: the history's bounds are managed per solve (HistoryBounds); the
+        result's ``history_mismatch`` says how far the converged forms' history is from
+        the one :meth:`~fenics_triad.problem.TriadProblem.update` commits. ``history``:
+        hold every point at these values instead (a fixed-point pass).
         """
+        if mode not in MODES:
+            raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
+        limit = self.max_iterations if max_iterations is None else max_iterations
+        implicit = self.p.scheme == "implicit" and self.p.has_history
+        bounds = HistoryBounds(self.p, self.max_flips) if implicit else None
+        if implicit and history is not None:
+            self.p.kappa_lower.x.array[:] = history
+            self.p.kappa_upper.x.array[:] = history
+            bounds = None
+        iterations = 0
+        for rounds in range(self.max_rounds + 1):
+            res = self._iterate(target, mode, reuse, bounds, limit)
+            res.iterations += iterations
+            iterations = res.iterations
+            if not res.converged or bounds is None:
+                return res
+            healed, worst, per_point = bounds.mismatch()
+            res.history_mismatch = worst
+            if worst <= self.history_tolerance:
+                return res
+            if rounds == self.max_rounds:
+                break
+            log.debug("  round %d: history off by %.3g at %d points", rounds, worst,
+                      int((per_point > self.history_tolerance).sum()))
+            bounds.switch(per_point > self.history_tolerance)
+        # a history that lags its drive somewhere is taken (that point loads in the next
+        # step); one that healed is not: the release it balances is not the step's
+        if res.history_mismatch <= self.accept_mismatch and healed <= self.history_tolerance:
+            return res
+        res.converged = False
+        res.reason = f"history does not settle (damage off by {res.history_mismatch:.3g})"
+        return res
+
+    def _iterate(self, target, mode, reuse, bounds, limit) -> NewtonResult:
         w = compat.petsc_vec(self.p.w)
-        if mode == "grip":
-            self.lam = target
-            self._set_grip()
         fresh = False  # b already holds the residual of the current state
         factorised = reuse and self.n_factorisations > 0
         r_last = None
-        for it in range(self.max_iterations + 1):
+        rnorm = np.inf
+        for it in range(limit + 1):
             if not fresh:
                 self._assemble_residual()
             ref = self.b.norm()
@@ -113,12 +277,20 @@ class BorderedNewton:
             rnorm = self.b.norm()
             if not np.isfinite(rnorm) or not np.isfinite(ref):
                 return NewtonResult(False, it, rnorm, "NaN/Inf in the residual")
-            gap = 0.0 if mode == "grip" else target - self.opening()
-            scale = max(abs(target), 1e-12)
-            if rnorm <= max(self.rtol * ref, self.atol) and abs(gap) <= 1e-10 * scale:
+            gap, scale = self._gap(target, mode)
+            tol_gap = (self.release_rtol if mode == "dissipation" else 1e-10) * scale
+            log.debug("  %s it %d: |R| %.3e (of %.3e), constraint %+.3e", mode, it, rnorm, ref,
+                      gap / scale)
+            if rnorm <= max(self.rtol * ref, self.atol) and abs(gap) <= tol_gap:
                 return NewtonResult(True, it, rnorm)
-            if it == self.max_iterations:
+            if it == limit:
                 break
+            if bounds is not None and bounds.observe():
+                log.debug("  %d components follow their drive",
+                          int(self.p.history_mode()[1].sum()))
+                self._assemble_residual()  # the forms' history changed at some points
+                fem_petsc.set_bc(self.b, self.bcs)
+                gap, scale = self._gap(target, mode)
             if not (reuse and factorised) or (r_last is not None and rnorm > 0.25 * r_last):
                 if not self._factorise():
                     return NewtonResult(False, it, rnorm, "factorisation failed")
@@ -127,9 +299,8 @@ class BorderedNewton:
             self.b.scale(-1.0)
             if not self._backsolve(self.b, self.d2):
                 return NewtonResult(False, it, rnorm, "linear solve failed")
-            if mode == "grip":
-                dlam = 0.0
-            else:
+            dlam = -gap  # grip: the rest of the way to the target, along d1
+            if mode != "grip" or gap:
                 if not self._d1_current:  # d(w)/d(lambda) of the factorised tangent
                     fem_petsc.set_bc(self.bg, self.bcs)  # bg = K g (_factorise)
                     self.bg.scale(-1.0)
@@ -137,14 +308,18 @@ class BorderedNewton:
                         return NewtonResult(False, it, rnorm, "linear solve failed")
                     self.d1.axpy(1.0, self.gvec)
                     self._d1_current = True
-                denom = self.c.dot(self.d1)
+            if mode != "grip":
+                hvec = self.c if mode == "opening" else self._release_gradient()
+                denom = hvec.dot(self.d1)
                 if not np.isfinite(denom) or abs(denom) < 1e-300:
                     return NewtonResult(False, it, rnorm, "constraint not controllable")
-                dlam = (gap - self.c.dot(self.d2)) / denom
-            if not self._update(w, dlam):
+                dlam = (-gap - hvec.dot(self.d2)) / denom
+            merit = self._merit(target, mode, rnorm, ref, gap, scale) if mode == "dissipation" \
+                else None
+            if not self._update(w, dlam, merit):
                 return NewtonResult(False, it, rnorm, "NaN/Inf or det F <= 0 in every trial state")
             fresh = True  # _update assembled the residual of the accepted state
-        return NewtonResult(False, self.max_iterations, rnorm, "no convergence")
+        return NewtonResult(False, limit, rnorm, "no convergence")
 
     def stagger(self, target: float, mode: str, tolerance: float, max_passes: int,
                 res: NewtonResult, err: float, correct=None, stop=None):
@@ -170,17 +345,22 @@ class BorderedNewton:
         res.iterations = iterations
         return res, err, passes
 
-    def _update(self, w, dlam: float, backtracks: int = 6) -> bool:
-        """w += a (d2 + dlam d1), halving a while the trial state is NaN/Inf or inverted.
+    def _update(self, w, dlam: float, merit=None, backtracks: int = 6) -> bool:
+        """w += a (d2 + dlam d1), halving a while the trial state is NaN/Inf or inverted,
+        or while ``merit`` (a callable of the trial state, with ``merit.start`` its value
+        at the current state) grows more than 4x.
 
         On success ``b`` holds the residual of the accepted state (no reassembly needed).
 
         Broken cells carry almost no stress, so a full Newton update can invert them
         (det F <= 0; ln det C of a Hencky strain is then NaN, or a spurious root is
-        found); a shorter update keeps them valid.
+        found); a shorter update keeps them valid. Near the kinks of the damage laws a
+        full update can throw the iterate far off (a point turns from loading to
+        unloading and back); the merit's test shortens those.
         """
         w0 = w.copy()
         lam0, a = self.lam, 1.0
+        fallback = None  # the first valid trial, if no trial passes the merit's test
         for _ in range(backtracks + 1):
             w.axpy(a, self.d2)
             if dlam:
@@ -189,11 +369,22 @@ class BorderedNewton:
             w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             self._assemble_residual()
             if np.isfinite(self.b.norm()) and self.p.min_jacobian() > 0:
-                w0.destroy()
-                return True
+                if merit is None or merit() <= 4 * merit.start:
+                    w0.destroy()
+                    return True
+                fallback = fallback or a
             w0.copy(w)
             w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             a *= 0.5
+        if fallback is not None:  # no shorter step does better: take the full valid one
+            w.axpy(fallback, self.d2)
+            if dlam:
+                w.axpy(fallback * dlam, self.d1)
+            self.lam = lam0 + fallback * dlam
+            w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            self._assemble_residual()
+            w0.destroy()
+            return True
         self.lam = lam0
         w0.destroy()
         return False
@@ -232,7 +423,7 @@ class BorderedNewton:
         return bool(np.isfinite(x.norm()))
 
     def destroy(self) -> None:
-        for obj in (self.ksp, self.A, self.b, self.bg, self.d1, self.d2):
+        for obj in (self.ksp, self.A, self.b, self.bg, self.d1, self.d2, self.h):
             obj.destroy()
 
 

@@ -38,37 +38,46 @@ class StripPath:
     external_work: list = dataclasses.field(default_factory=list)
     stored_energy: list = dataclasses.field(default_factory=list)
     dissipated: list = dataclasses.field(default_factory=list)
+    #: dissipation control: each step's release at its end state (J/m)
+    released: list = dataclasses.field(default_factory=list)
 
 
 class Strip:
     """A strip of ``model`` on an nx x ny triangle mesh (plane stress).
 
     Args:
-        band: (y0, y1) rows whose history starts at ``kappa0`` (None: no band).
+        band: (y0, y1) rows whose history starts at ``kappa0`` (None: no band); its
+            opening is the gauge of opening control.
         kappa0: initial history vector in the band (the model's history layout).
         h_ref: crack-band reference width (None: no crack band); every cell's ratio is
             its height over h_ref.
+        weak_rows: more ((y0, y1), kappa0) rows with a head start on the history.
+        release: with the implicit scheme, compile the forms of dissipation control.
     """
 
     def __init__(self, model: TriadComposite, width=0.01, length=0.05, nx=2, ny=10,
                  measure="small", scheme="implex", band=None, kappa0=None, comm=MPI.COMM_WORLD,
                  rtol=1e-9, atol=1e-12, max_iterations=25, damage_cap=0.999999,
-                 h_ref=None):
+                 h_ref=None, weak_rows=(), release=False, release_rtol=1e-4):
         self.mesh = dmesh.create_rectangle(comm, [np.array([0.0, 0.0]),
                                                   np.array([width, length])], [nx, ny])
         self.width, self.length, self.band = width, length, band
         # crack band across y (h_ref None: the laws as calibrated)
         ratio = None if h_ref is None else crack_band_ratio(self.mesh, h_ref, normal_axis=1)[0]
         self.problem = p = TriadProblem(self.mesh, model, measure, scheme=scheme,
-                                        band_ratio=ratio, damage_cap=damage_cap)
-        if band is not None and kappa0 is not None and p.has_history:
-            cells = dmesh.locate_entities(self.mesh, 2, lambda x: (x[1] >= band[0] - 1e-12)
-                                          & (x[1] <= band[1] + 1e-12))
+                                        band_ratio=ratio, damage_cap=damage_cap,
+                                        release=release)
+        rows = list(weak_rows) + ([(band, kappa0)] if band is not None and kappa0 is not None
+                                  else [])
+        for (y0, y1), k0 in rows if p.has_history else ():
+            cells = dmesh.locate_entities(self.mesh, 2, lambda x, y0=y0, y1=y1:
+                                          (x[1] >= y0 - 1e-12) & (x[1] <= y1 + 1e-12))
             q = p._q_index[cells].ravel()
-            nh = model.n_history
-            vals = np.tile(np.asarray(kappa0, dtype=float), len(q) // nh)
+            vals = np.tile(np.asarray(k0, dtype=float), len(q) // model.n_history)
             for f in (p.kappa_old, p.kappa_prev, p.kappa_trial):
                 f.x.array[q] = vals
+        if p.scheme == "implicit" and p.has_history:
+            p.free_history()
         Wu = p.W.sub(0)
         zero = compat.ScalarType(0.0)
         fdim = 1
@@ -84,7 +93,8 @@ class Strip:
                for f in (bottom, top)] + [fem.dirichletbc(zero, origin, Wu.sub(0))]
         grip = fem.locate_dofs_topological(Wu.sub(1), fdim, top)
         c = self._gauge() if band is not None else None
-        self.solver = BorderedNewton(p, bcs, grip, c, rtol, atol, max_iterations)
+        self.solver = BorderedNewton(p, bcs, grip, c, rtol, atol, max_iterations,
+                                     release_rtol=release_rtol)
 
     def _gauge(self):
         """c . w = u_y(0, y1) - u_y(0, y0): the band opening at the left edge."""
@@ -104,12 +114,14 @@ class Strip:
 
     def follow(self, targets, mode="grip", stagger_tolerance=1e-3, max_staggers=200
                ) -> StripPath:
-        """Step through ``targets`` (grip displacement or band opening) by the problem's
-        scheme.
+        """Step through ``targets`` (grip displacement or band opening; with ``mode``
+        "dissipation" the secant energy each step releases) by the problem's scheme.
 
         Each step is one Newton solve ("staggered": passes until damage changes by at
         most ``stagger_tolerance``); the first failure ends the path (no cuts here, so a
-        test sees what the method does on its own).
+        test sees what the method does on its own). With the implicit scheme the path
+        also records each step's release at its end and, in ``dissipated``, the
+        trapezoid of the releases at both ends (the bookkeeping of the gap test).
         """
         p, s = self.problem, self.solver
         out = StripPath([], [], [], [], True)
@@ -117,6 +129,21 @@ class Strip:
         W = D = 0.0
         stored = p.stored_energy()
         for k, t in enumerate(targets):
+            if mode == "dissipation":
+                w_n = p.w.x.array.copy()
+                lam0, P_start = s.lam, s.reaction()
+                res = s.solve(t, mode)
+                if not res.converged:
+                    out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
+                    break
+                out.released.append(s.released())
+                p.update()
+                W += 0.5 * (P_start + s.reaction()) * (s.lam - lam0)
+                D += 0.5 * (self._release_at(w_n) + self._release_at(None))
+                p.advance()
+                stored = p.stored_energy()
+                self._record(out, res, W, stored, D)
+                continue
             dt = t - (targets[k - 1] if k else 0.0)
             p.extrapolate(0.0 if prev in (None, 0.0) else dt / prev)
             lam0, P_start, stored_start = s.lam, s.reaction(), p.stored_energy()
@@ -152,14 +179,31 @@ class Strip:
             D += (stored - stored_start) + (stored_eq - stored_after)
             stored = stored_after
             prev = dt
-            out.displacement.append(s.lam)
-            out.force.append(s.reaction())
-            out.opening.append(s.opening())
-            out.iterations.append(res.iterations)
-            out.external_work.append(W)
-            out.stored_energy.append(stored)
-            out.dissipated.append(D)
+            self._record(out, res, W, stored, D)
         return out
+
+    def _record(self, out: StripPath, res, W, stored, D) -> None:
+        s = self.solver
+        out.displacement.append(s.lam)
+        out.force.append(s.reaction())
+        out.opening.append(s.opening())
+        out.iterations.append(res.iterations)
+        out.external_work.append(W)
+        out.stored_energy.append(stored)
+        out.dissipated.append(D)
+
+    def _release_at(self, w) -> float:
+        """psi(w, kappa_n) - psi(w, kappa_new) (w None: the current state), implicit."""
+        p = self.problem
+        keep_w, keep_k = p.w.x.array.copy(), p.kappa_trial.x.array.copy()
+        if w is not None:
+            p.w.x.array[:] = w
+        p.kappa_trial.x.array[:] = p.kappa_old.x.array
+        before = p.stored_energy()
+        p.kappa_trial.x.array[:] = p.kappa_new
+        after = p.stored_energy()
+        p.w.x.array[:], p.kappa_trial.x.array[:] = keep_w, keep_k
+        return before - after
 
     def destroy(self):
         self.solver.destroy()

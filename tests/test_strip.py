@@ -92,15 +92,21 @@ def test_crack_opening_control_passes_the_snap_back(bar):
     assert np.max(np.abs(W - S - D)) < 5e-3 * W.max()
     st.destroy()
 
-    # plain Newton (implicit damage, grip control) on the same bar cannot follow it
+    # plain Newton (implicit damage, grip control) on the same bar cannot follow it: past
+    # the peak it fails, jumps, or finds another branch (every row softening alike,
+    # which grip control can follow), not the band's localised path
     plain = Strip(model, width=2e-3, length=L, nx=1, ny=9, band=band, kappa0=[law.eps_N0 + 1e-4],
                   scheme="implicit", max_iterations=25)
     targets = list(np.linspace(0.02, 1.2, 60) * lam[i_peak])
     pp = plain.follow(targets, mode="grip")
     Pp = np.array(pp.force) / st.width
-    past = np.array(pp.displacement) > lam[i_peak] * 1.0001
+    lam_p = np.array(pp.displacement)
+    past = lam_p > lam[i_peak] * 1.0001
     jumped = past.any() and Pp[past].max() < 0.5 * P[i_peak]
-    assert not pp.converged or jumped
+    e_p = np.array(pp.opening) / h
+    localised = lam_p - (e_p * h + (L - h) * Pp / E)  # zero on the band's path
+    off_path = past.any() and np.abs(localised[past]).max() > 0.05 * lam[i_peak]
+    assert not pp.converged or jumped or off_path
     plain.destroy()
 
 

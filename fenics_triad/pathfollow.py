@@ -1,0 +1,294 @@
+"""Dissipation-controlled path following: the steps of an implicit damage solve.
+
+A step is one :meth:`~fenics_triad.solver.BorderedNewton.solve` under one of three
+controls:
+
+- ``opening`` (indirect displacement control by the crack-opening gauge) while nothing
+  dissipates: the elastic loading, and a crack that has arrested;
+- ``dissipation`` once a step releases more than ``PathSettings.switch_release``: each
+  step releases ``dtau`` of secant energy by its damage growth, so a snap-back of the
+  grip or of the opening is traced step by step (the grip travels back) instead of
+  jumped;
+- ``grip`` for the tail, when the caller hands it over (:meth:`DissipationPath.to_grip`).
+
+Step sizes follow Newton's iteration count (target ``target_iterations``: grow by at
+most ``growth``, shrink by 0.5^((n - target)/4), as PyFEM's dissipated-energy solver
+does), ``dtau`` is capped by ``release_cap``. A dissipation step is predicted by
+extrapolating (w, lambda) from the last two. A failed solve is cut by ``cut``; below
+``switch_release`` a dissipation step gives way to opening control (nothing releases
+there any more: an arrested crack reloads), and an opening step that releases more than
+``release_cap`` is cut and handed back. A dissipation step whose grip moves more than 4x
+the largest of its last five is refused as well: it has left the path for another
+branch (an unloaded specimen whose compressed cells damage, eq. 17 squaring their
+strains), which a smaller step does not reach.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+from mpi4py import MPI
+
+import numpy as np
+
+from .errors import SolverStopped
+from .solver import NewtonResult
+
+__all__ = ["DissipationPath", "PathSettings", "StepOutcome"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass(frozen=True)
+class PathSettings:
+    """Step control of :class:`DissipationPath` (lengths in m, energies in J per unit
+    thickness of a 2D problem, J in 3D)."""
+
+    initial_step: float
+    max_step: float
+    min_step: float
+    release_cap: float
+    switch_release: float
+    target_iterations: int = 4
+    #: Newton iterations before a step is cut
+    max_iterations: int = 16
+    growth: float = 1.25
+    cut: float = 0.5
+    #: a dissipation step whose grip moves more than this times the largest of its last
+    #: five has left the path
+    grip_jump: float = 4.0
+
+    def __post_init__(self):
+        if not (0 < self.min_step <= self.initial_step <= self.max_step):
+            raise ValueError(f"PathSettings: need 0 < min_step <= initial_step <= max_step, "
+                             f"got {self}")
+        if not (0 < self.switch_release < self.release_cap):
+            raise ValueError(f"PathSettings: need 0 < switch_release < release_cap, got {self}")
+
+
+@dataclasses.dataclass
+class StepOutcome:
+    """A converged step: its control, size, Newton result (iterations of every attempt,
+    failed ones included), cuts and the energy its damage released."""
+
+    mode: str
+    size: float
+    result: NewtonResult
+    cuts: int
+    released: float
+
+
+class DissipationPath:
+    """Steps of a :class:`~fenics_triad.solver.BorderedNewton` (implicit scheme) along the
+    equilibrium path, from opening control to dissipation control and back as needed.
+
+    Call :meth:`step` for the next converged state (the history not yet committed: the
+    caller books the step, then calls :meth:`accepted`)."""
+
+    def __init__(self, solver, settings: PathSettings, perturb=None):
+        if solver.p.scheme != "implicit":
+            raise ValueError("dissipation control needs the implicit scheme")
+        if solver.p.has_history and solver.p.release_form is None:
+            raise ValueError("dissipation control needs the problem's release forms "
+                             "(TriadProblem(..., release=True))")
+        self.s, self.p, self.settings = solver, solver.p, settings
+        # perturb(): break the specimen's symmetry at the current state (a branch choice)
+        self.perturb = perturb
+        self.mode = "opening" if solver.c is not None else "grip"
+        self.sizes = {"opening": settings.initial_step, "grip": settings.initial_step,
+                      "dissipation": settings.switch_release}
+        self.last_opening = settings.initial_step  # the last positive opening increment
+        self._trail: list[tuple[np.ndarray, float, float]] = []  # dissipation steps
+        self._travel: list[float] = []  # grip positions of recent steps
+
+    # -- the controller's state (checkpoints) ------------------------------------------
+    def state(self) -> dict:
+        """JSON-able controller state (the predictor's trail goes with the arrays)."""
+        return dict(mode=self.mode, sizes=dict(self.sizes), last_opening=self.last_opening,
+                    travel=list(self._travel), trail_sizes=[t[2] for t in self._trail],
+                    trail_lams=[t[1] for t in self._trail])
+
+    def trail_arrays(self) -> dict:
+        return {f"trail{k}": t[0] for k, t in enumerate(self._trail)}
+
+    def restore(self, state: dict, arrays: dict) -> None:
+        self.mode, self.sizes = state["mode"], dict(state["sizes"])
+        self.last_opening, self._travel = state["last_opening"], list(state["travel"])
+        self._trail = [(np.asarray(arrays[f"trail{k}"]), lam, size) for k, (lam, size)
+                       in enumerate(zip(state["trail_lams"], state["trail_sizes"]))]
+
+    def to_grip(self, step: float) -> None:
+        """Go on under grip control with steps from ``step`` (the tail)."""
+        self.mode, self.sizes["grip"] = "grip", step
+        self._trail.clear()
+
+    # -- steps -------------------------------------------------------------------------
+    def step(self) -> StepOutcome:
+        """Solve the next step, cutting until it converges.
+
+        Raises SolverStopped when no control finds the next state: the grip step below
+        ``min_step``, or opening and dissipation control handing over to each other more
+        than three times."""
+        p, s, st = self.p, self.s, self.settings
+        w_n, lam_n, c_n = p.w.x.array.copy(), s.lam, s.opening()
+        cuts, spent, perturbed, handovers = 0, 0, False, 0
+        while True:
+            mode, size = self.mode, self.sizes[self.mode]
+            if mode == "dissipation":
+                self._predict(size, w_n, lam_n)
+            if perturbed:
+                self.perturb()
+            target = {"opening": c_n + size, "grip": lam_n + size, "dissipation": size}[mode]
+            res = s.solve(target, mode, max_iterations=st.max_iterations)
+            spent += res.iterations
+            released = s.released() if res.converged and p.has_history else 0.0
+            if res.converged:
+                res.reason = self._refusal(mode, size, lam_n, released)
+                res.converged = not res.reason
+            if res.converged:
+                p.update()
+                res.iterations = spent
+                return StepOutcome(mode, size, res, cuts, released)
+            p.w.x.array[:] = w_n
+            s.lam = lam_n
+            if mode == "dissipation" and self.perturb is not None and not perturbed:
+                # at a symmetric state (two crack tips alike) K is singular in the mode
+                # that lets one tip go first, and Newton cycles between the two; from a
+                # state nudged out of symmetry it takes one branch (the same on any
+                # partition: the nudge is a function of position)
+                perturbed = True
+                log.debug("dissipation step %.3g failed (%s): again from a nudged state",
+                          size, res.reason)
+                continue
+            perturbed = False
+            cuts += 1
+            self.sizes[mode] = size * st.cut
+            log.debug("%s step %.3g cut (%s)", mode, size, res.reason)
+            handover = self._handover(mode, res.reason)
+            if handover is None:
+                continue
+            handovers += 1
+            if handover == "stop" or handovers > 3:
+                out = self._jump(w_n, lam_n, spent, cuts)
+                if out is None:
+                    raise SolverStopped(f"{mode} step below its smallest size ({res.reason};"
+                                        f" {handovers} changes of control in the step)")
+                self.mode = "dissipation" if self.s.c is not None else "grip"
+                self.sizes["dissipation"] = st.switch_release
+                return out
+            self.mode = handover
+
+    def _jump(self, w_n, lam_n, spent, cuts, passes: int = 60,
+              tolerance: float = 1e-3) -> StepOutcome | None:
+        """The last resort where no control finds the next state: at the grip's place,
+        fixed-point passes (the history held in each solve, then raised to the drive of
+        its state) until damage changes by at most ``tolerance``: a snap that no step
+        resolves, which the caller books as an unstable jump (what it releases is
+        dissipated). None if a pass fails."""
+        p, s = self.p, self.s
+        p.w.x.array[:] = w_n
+        s.lam = lam_n
+        history = p.kappa_old.x.array.copy()
+        omega = start = p.damage_values(history)
+        for _ in range(passes):
+            res = s.solve(lam_n, "grip", max_iterations=self.settings.max_iterations,
+                          history=history)
+            spent += res.iterations
+            if not res.converged:
+                p.w.x.array[:] = w_n
+                s.lam = lam_n
+                return None
+            history = np.maximum(history, p.drive_values())
+            new = p.damage_values(history)
+            change = p.mesh.comm.allreduce(float(np.abs(new - omega).max(initial=0.0)),
+                                           op=MPI.MAX)
+            omega = new
+            if change <= tolerance:
+                break
+        grown = p.mesh.comm.allreduce(float(np.abs(omega - start).max(initial=0.0)), op=MPI.MAX)
+        if grown <= tolerance:  # nothing snaps here: the passes cannot take the path on
+            p.w.x.array[:] = w_n
+            s.lam = lam_n
+            return None
+        # the state is in equilibrium with the last pass's history, which is committed
+        p.kappa_lower.x.array[:] = history
+        p.kappa_upper.x.array[:] = history
+        p.update()
+        res.iterations = spent
+        log.warning("an unstable jump at grip %.4g m (%d passes)", lam_n, _ + 1)
+        return StepOutcome("jump", 0.0, res, cuts, s.released() if p.release_form else 0.0)
+
+    def _handover(self, mode: str, reason: str) -> str | None:
+        """The control to go on with after a cut (None: the same; "stop": none)."""
+        st, size = self.settings, self.sizes[mode]
+        if mode == "dissipation" and size < 1e-2 * st.switch_release:
+            # nothing releases nearby: an arrested crack reloads elastically
+            if self.s.c is None:
+                return "stop"
+            self.sizes["opening"] = max(self.last_opening, st.min_step)
+            return "opening"
+        if mode == "opening" and ("released" in reason or size < max(
+                st.min_step, 1e-3 * self.last_opening)):
+            # the opening snaps back (or releases too much at once): the release steers
+            self.sizes["dissipation"] = st.release_cap if "released" in reason \
+                else st.switch_release
+            return "dissipation"
+        if mode == "grip" and size < st.min_step:
+            return "stop"
+        return None
+
+    def _refusal(self, mode, size, lam_n, released) -> str:
+        """Why a converged step is not taken ("" if it is)."""
+        st = self.settings
+        if mode == "opening" and released > st.release_cap:
+            return f"the opening step released {released:.3g} > release_cap"
+        if mode == "dissipation" and self._travel and size > 2 * st.switch_release:
+            recent = np.abs(np.diff(self._travel[-6:]))
+            jump = abs(self.s.lam - lam_n)
+            if recent.size and jump > st.grip_jump * recent.max() + 1e-12:
+                return f"the grip jumped by {jump:.3g} m (another branch)"
+        return ""
+
+    def _predict(self, size, w_n, lam_n) -> None:
+        """(w, lambda) extrapolated from the last two dissipation steps (kept where the
+        prediction inverts no intact cell)."""
+        if len(self._trail) < 2:
+            return
+        (w1, lam1, size1), (w0, lam0, _) = self._trail[-1], self._trail[-2]
+        ratio = size / size1
+        self.p.w.x.array[:] = w1 + ratio * (w1 - w0)
+        self.s.lam = lam1 + ratio * (lam1 - lam0)
+        if not self.p.min_jacobian() > 0:
+            self.p.w.x.array[:] = w_n
+            self.s.lam = lam_n
+
+    def accepted(self, outcome: StepOutcome, opening_increment: float) -> None:
+        """After the caller committed the step: the next step's control and size."""
+        st = self.settings
+        log.debug("%s step %.3g taken: %d iterations, %d cuts, released %.3g, mismatch %.2g",
+                  outcome.mode, outcome.size, outcome.result.iterations, outcome.cuts,
+                  outcome.released, outcome.result.history_mismatch)
+        self._travel = (self._travel + [self.s.lam])[-7:]
+        mode, n = outcome.mode, outcome.result.iterations
+        if mode == "jump":
+            self._trail.clear()
+            return
+        if mode == "dissipation":
+            self._trail = (self._trail + [(self.p.w.x.array.copy(), self.s.lam,
+                                           outcome.size)])[-2:]
+            if opening_increment > 0:
+                self.last_opening = opening_increment
+            factor = min(max(0.5 ** ((n - st.target_iterations) / 4), st.cut), st.growth)
+            self.sizes[mode] = min(outcome.size * factor, st.release_cap)
+            return
+        self._trail.clear()
+        if mode == "opening":
+            self.last_opening = outcome.size
+            if outcome.released > st.switch_release:
+                self.mode = "dissipation"
+                self.sizes["dissipation"] = min(outcome.released, st.release_cap)
+                log.info("dissipation control from here (the step released %.3g)",
+                         outcome.released)
+                return
+        self.sizes[mode] = min(outcome.size * 1.5, st.max_step)

@@ -1,0 +1,347 @@
+"""Dissipation control: the snap-back bar on its exact path, a weak row that localises,
+and the derivatives the bordered Newton relies on (finite differences)."""
+
+import csv
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+import numpy as np
+import pytest
+from dolfinx import fem
+from dolfinx import mesh as dmesh
+from dolfinx.fem import petsc as fem_petsc
+from scipy.optimize import brentq
+
+from fenics_triad import compat
+from fenics_triad.constitutive import Effects, TriadComposite
+from fenics_triad.gaptest import run_scene
+from fenics_triad.knit import from_directions
+from fenics_triad.parameters import Parameters, VolumeFraction
+from fenics_triad.problem import TriadProblem
+from fenics_triad.scene import load_scene
+from fenics_triad.strip import Strip
+
+L, NY, WIDTH = 0.05, 9, 2e-3
+H = L / NY  # the band: the middle row of cells
+
+
+def _bar_model():
+    """One yarn along y, no matrix, no Poisson coupling: the strip is exactly 1D (the
+    stiff shear keeps the band's two triangles alike, test_strip.py)."""
+    p = Parameters()
+    p = dataclasses.replace(
+        p, volume_fraction=VolumeFraction(0.0, 1.0),
+        yarn=dataclasses.replace(p.yarn, nu_12=0.0, nu_23=0.0, G_12=2.75e9))
+    return TriadComposite(p, from_directions([[0.0, 1.0, 0.0]], [1.0]),
+                          Effects(False, True, False, False), plane=True)
+
+
+def _omega(k, law):
+    """Eq. (19) written out (independent of the UFL)."""
+    ks = np.maximum(k, law.eps_N0)
+    return np.where(k <= law.eps_N0, 0.0, np.where(
+        k < law.eps_N1, (1 + law.R_drop) * (1 - law.eps_N0 / ks),
+        1 - law.R_1 / ks * np.exp(-law.R_2 * (ks - law.eps_N0) ** law.q)))
+
+
+class _ExactBar:
+    """The bar's path with its band at strain e (history max(kappa0, e)): nominal stress,
+    grip travel and the band's secant energy, small strain or Hencky (uniaxial: the
+    band's stretch exp(e), the rest's elastic under the same nominal stress)."""
+
+    def __init__(self, model, measure, kappa0):
+        self.E, self.law = model.params.yarn.E_N, model.params.yarn_axial_damage
+        self.measure, self.kappa0 = measure, kappa0
+
+    def stretch(self, e):
+        return np.exp(e) if self.measure == "hencky" else 1 + e
+
+    def nominal(self, e):  # first Piola stress of the band
+        T = self.E * (1 - _omega(max(self.kappa0, e), self.law)) * e
+        return T / self.stretch(e) if self.measure == "hencky" else T
+
+    def grip(self, e):
+        P = self.nominal(e)
+        if self.measure == "hencky":  # the rest: E ln(l) / l = P, on the branch l < e
+            rest = brentq(lambda x: self.E * x / np.exp(x) - P, 0.0, 1.0) if P > 0 else 0.0
+        else:
+            rest = P / self.E
+        return H * (self.stretch(e) - 1) + (L - H) * (self.stretch(rest) - 1)
+
+    def secant_energy(self, e, k):  # band, per unit thickness (J/m)
+        return 0.5 * self.E * (1 - _omega(k, self.law)) * e**2 * H * WIDTH
+
+
+@pytest.mark.parametrize("measure", ["small", "hencky"])
+def test_dissipation_control_follows_the_bar_s_snap_back_exactly(measure):
+    """R_drop = 9.25 over 1% strain in a band 1/9 of the bar: under dissipation control
+    each step releases its Delta tau, every converged state is on the exact path (the
+    grip travels back), the bookkept dissipation is the band's fracture energy, and no
+    step needs more than 6 Newton iterations."""
+    model = _bar_model()
+    law = model.params.yarn_axial_damage
+    kappa0 = law.eps_N0 + 1e-4
+    exact = _ExactBar(model, measure, kappa0)
+    st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(4 * H, 5 * H), measure=measure,
+               scheme="implicit", kappa0=[kappa0], release=True, release_rtol=1e-10)
+    # elastic to just below the band's onset, then the band's opening just past it: from
+    # a state where nothing loads, no release can be asked for
+    lam_onset = L * (exact.stretch(kappa0) - 1)
+    assert st.follow([0.5 * lam_onset, 0.999 * lam_onset]).converged
+    start = st.follow([H * (exact.stretch(kappa0 + 1e-6) - 1)], mode="opening")
+    assert start.converged, start.reason
+    # the band's whole release from onset to rupture, then 40 equal steps of it
+    e = np.linspace(kappa0, 0.8, 400001)
+    k = np.maximum.accumulate(e)
+    psi0 = 0.5 * exact.E * e**2 * H * WIDTH
+    omega = _omega(k, law)
+    total = float(np.sum(0.5 * (psi0[1:] + psi0[:-1]) * np.diff(omega)))
+    dtau = total * (1 - 1e-6) / 40
+    path = st.follow([dtau] * 40, mode="dissipation")
+    assert path.converged, path.reason
+    P = np.array(path.force) / WIDTH
+    lam = np.array(path.displacement)
+    e_band = np.array(path.opening) / H
+    if measure == "hencky":
+        e_band = np.log(1 + e_band)
+    assert np.all(np.diff(e_band) > 0)  # the band opens at every step
+    P_exact = np.array([exact.nominal(x) for x in e_band])
+    lam_exact = np.array([exact.grip(x) for x in e_band])
+    assert np.max(np.abs(P - P_exact)) < 1e-6 * P_exact.max()
+    assert np.max(np.abs(lam - lam_exact)) < 1e-6 * lam_exact.max()
+    assert lam.min() < 0.5 * lam.max()  # the grip came back: a snap-back, traced
+    assert np.max(np.abs(np.diff(lam))) < 0.2 * lam.max()  # in steps, not a jump
+    # each step released its Delta tau, the released secant energy as computed here
+    released = np.array(path.released)
+    np.testing.assert_allclose(released, dtau, rtol=1e-6)
+    k_band = np.maximum.accumulate(np.concatenate([[kappa0 + 1e-6], e_band]))
+    analytic = [exact.secant_energy(x, k_band[i]) - exact.secant_energy(x, k_band[i + 1])
+                for i, x in enumerate(e_band)]
+    np.testing.assert_allclose(released, analytic, rtol=1e-6)
+    # the bookkeeping (trapezoid of both ends' releases) adds up to the fracture energy
+    D = path.dissipated[-1]
+    assert D == pytest.approx(total, rel=5e-3)
+    assert max(path.iterations) <= 6
+    # and the grip's work along the path is what the band stored less what it released
+    W, S = np.array(path.external_work), np.array(path.stored_energy) - start.stored_energy[-1]
+    assert np.max(np.abs(W - S - np.array(path.dissipated))) < 5e-3 * total
+    st.destroy()
+
+
+def test_the_weaker_of_two_rows_localises_and_the_other_unloads():
+    """Two weak rows whose peaks are 0.1% apart: under dissipation control all damage
+    goes to the weaker one, the other keeps its history (it unloads elastically)."""
+    model = _bar_model()
+    law = model.params.yarn_axial_damage
+    E = model.params.yarn.E_N
+    k_weak = law.eps_N0 + 1e-4  # the peak of a row is at its head start
+
+    def peak(k):
+        return E * (1 - _omega(k, law)) * k
+    k_strong = brentq(lambda k: peak(k) - 1.001 * peak(k_weak), law.eps_N0, k_weak)
+    rows = [((2 * H, 3 * H), [k_strong]), ((6 * H, 7 * H), [k_weak])]
+    st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(6 * H, 7 * H), scheme="implicit",
+               weak_rows=rows, release=True)
+    assert st.follow([0.5 * L * k_weak, 0.999 * L * k_weak]).converged
+    assert st.follow([H * (k_weak + 1e-6)], mode="opening").converged
+    path = st.follow([1e-3 * peak(k_weak) * H * WIDTH] * 30, mode="dissipation")
+    assert path.converged, path.reason
+    p = st.problem
+    y = dmesh.compute_midpoints(st.mesh, 2, np.arange(compat.num_local_cells(st.mesh),
+                                                       dtype=np.int32))[:, 1]
+    kappa = p.kappa_old.x.array[p._q_index].max(axis=1)
+    strong = (y > 2 * H) & (y < 3 * H)
+    weak = (y > 6 * H) & (y < 7 * H)
+    comm = st.mesh.comm
+    grown_strong = comm.allreduce(float(np.max(kappa[strong] - k_strong, initial=0.0)),
+                                  op=MPI.MAX)
+    grown_weak = comm.allreduce(float(np.min(kappa[weak] - k_weak, initial=np.inf)), op=MPI.MIN)
+    assert grown_strong == 0.0  # the stronger row never loaded past its history
+    assert grown_weak > 5e-3  # the weaker row softened through its drop
+    st.destroy()
+
+
+# -- finite-difference checks of the tangent and of the release's derivative ------------
+
+def _homogeneous_problem(effects, measure, dim, triad):
+    comm = MPI.COMM_WORLD
+    if dim == 2:
+        msh = dmesh.create_rectangle(comm, [[0, 0], [1, 1]], [2, 2])
+    else:
+        msh = dmesh.create_box(comm, [[0, 0, 0], [1, 1, 1]], [1, 1, 1])
+    model = TriadComposite(triads=from_directions([triad], [1.0], [effects.geometric_stage]),
+                           effects=effects, plane=dim == 2)
+    return TriadProblem(msh, model, measure, scheme="implicit", release=True)
+
+
+def _set_stretch(p, stretch, dim):
+    """u = (F - I) x with F = diag(lx, ly[, lz]) plus a small shear (no symmetry left)."""
+    lx, ly = stretch
+    if dim == 2:
+        p.w.sub(0).interpolate(lambda x: np.vstack([(lx - 1) * x[0] + 0.01 * x[1],
+                                                    (ly - 1) * x[1] + 0.02 * x[0]]))
+        p.w.sub(1).interpolate(lambda x: np.full(x.shape[1], -0.05))
+    else:
+        p.w.interpolate(lambda x: np.vstack([(lx - 1) * x[0] + 0.01 * x[1],
+                                             (ly - 1) * x[1] + 0.02 * x[0],
+                                             -0.05 * x[2]]))
+    p.w.x.scatter_forward()
+
+
+def _vector(form):
+    b = fem_petsc.assemble_vector(form)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    return b
+
+
+# (effects, triad direction, stretch (x, y), history below the drive by): a state in
+# each segment of each law; the history just below the drive makes the point load
+SEGMENTS = {
+    "matrix before onset": (Effects(True, False, False, False), [0, 1, 0], (1.0, 1.5), 0.0),
+    "matrix softening": (Effects(True, False, False, False), [0, 1, 0], (1.0, 2.05), 1e-3),
+    "matrix at the cap": (Effects(True, False, False, False), [0, 1, 0], (1.0, 2.3), 1e-3),
+    "axial before onset": (Effects(False, True, False, False), [0, 1, 0], (1.0, 1.3), 0.0),
+    "axial drop (stage 2)": (Effects(False, True, False, False), [0, 1, 0], (1.0, 1.4997), 1e-4),
+    "axial tail (stage 3)": (Effects(False, True, False, False), [0, 1, 0], (1.0, 1.56), 1e-3),
+    "transverse before onset": (Effects(False, False, True, False), [1, 0, 0], (1.0, 1.1), 0.0),
+    "transverse softening": (Effects(False, False, True, False), [1, 0, 0], (1.0, 1.28), 1e-3),
+    "transverse at the cap": (Effects(False, False, True, False), [1, 0, 0], (1.0, 1.5), 1e-3),
+    "geometric triad softening": (Effects(False, True, True, True), [0, 1, 0], (1.0, 1.56), 1e-3),
+}
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("segment", list(SEGMENTS))
+def test_tangent_and_release_derivative_match_finite_differences(segment, dim):
+    """The consistent tangent K = dR/dw and h = dD/dw (D: the step's released secant
+    energy) against central differences (1e-6) at states in each segment of each law."""
+    effects, triad, stretch, below = SEGMENTS[segment]
+    p = _homogeneous_problem(effects, "hencky", dim, triad)
+    _set_stretch(p, stretch, dim)
+    drive = p.drive_values()
+    p.kappa_old.x.array[:] = np.maximum(drive - below, 0.0) if below else 0.0
+    p.free_history()
+    damage = p.damage_values(np.maximum(p.kappa_old.x.array, drive))
+    A = fem_petsc.assemble_matrix(p.jacobian)
+    A.assemble()
+    h = _vector(p.release_gradient)
+    d = p.w.copy()
+    d.x.array[:] = np.random.default_rng(3).normal(size=d.x.array.size)
+    d.x.scatter_forward()
+    dv = compat.petsc_vec(d)
+    Kd = A.createVecLeft()
+    A.mult(dv, Kd)
+    w0, eps = p.w.x.array.copy(), 1e-7
+    R, D = [], []
+    for sign in (1, -1):
+        p.w.x.array[:] = w0 + sign * eps * d.x.array
+        R.append(_vector(p.residual))
+        D.append(p.mesh.comm.allreduce(fem.assemble_scalar(p.release_form), op=MPI.SUM))
+    R[0].axpy(-1.0, R[1])
+    R[0].scale(1 / (2 * eps))
+    R[0].axpy(-1.0, Kd)
+    assert Kd.norm() > 0
+    assert R[0].norm() <= 1e-6 * Kd.norm(), segment
+    hd = h.dot(dv)
+    dD = (D[0] - D[1]) / (2 * eps)
+    if below and "cap" not in segment:  # the point loads: damage grows and releases
+        assert abs(hd) > 0
+    if "cap" in segment:  # broken: nothing left to release, whatever the strain does
+        assert hd == 0.0 and dD == 0.0
+    assert abs(dD - hd) <= 1e-6 * max(abs(hd), 1e-300) + 1e-12, (segment, dD, hd)
+    # the segment is what it says: onset not reached, softening, or broken
+    if "before onset" in segment:
+        assert damage.max() == 0.0
+    elif "cap" in segment:
+        assert damage[:, 1:].max() >= 0.999 or damage[:, 0].max() >= 0.999
+    else:
+        assert 0.0 < damage.max() < 0.999
+
+
+# -- the gap test under dissipation control ----------------------------------------------
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = ROOT / "demos" / "gap_test_quick.toml"
+CLI = [sys.executable, "-m", "fenics_triad.cli"]
+MPIRUN = [shutil.which("mpirun") or "mpirun", "-n", "2", "--oversubscribe"]
+MPI_ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+DISSIPATION = ['solver.scheme="implicit"', 'solver.control="dissipation"',
+               'model.band_start="peak"']
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.serial
+def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
+    """The quick scene at 0 kPa: to separation with no unstable jump, the grip travelling
+    back where the path snaps back, the two crack tips never more than two band cells
+    apart (the nudge picks the right tip where they are alike, then the left follows)."""
+    s = run_scene(load_scene(QUICK, DISSIPATION), tmp_path / "q", MPI.COMM_SELF)
+    assert s["completed"] and s["stop_reason"] == "separation"
+    assert s["n_unstable_jumps"] == 0
+    rows = _rows(tmp_path / "q" / "curve.csv")
+    controls = {r["control"] for r in rows}
+    assert "dissipation" in controls
+    lam = np.array([float(r["displacement_m"]) for r in rows])
+    i_peak = int(np.argmax([float(r["force_N"]) for r in rows]))
+    assert np.diff(lam[i_peak:]).min() < 0  # a snap-back, traced
+    left = np.array([float(r["crack_left_m"]) for r in rows])
+    right = np.array([float(r["crack_right_m"]) for r in rows])
+    band = load_scene(QUICK)["mesh"]["band_size"]
+    assert left[-1] > 0.9 * (0.025 - 0.008) and right[-1] > 0.9 * (0.025 - 0.008)
+    assert np.abs(left - right).max() <= 2 * band + 1e-12
+
+
+@pytest.mark.serial
+def test_halving_the_release_step_moves_P_max_and_G_f_little(tmp_path):
+    """The method's own error: the largest release step and the iteration target halved
+    move P_max by less than 0.5% and W, G_f by less than 1.5% (quick scene, 0 kPa;
+    measured 0.0% and 0.8%: W counts the travel beyond the largest so far, which after
+    the peak the path reaches at few, scattered steps)."""
+    runs = [run_scene(load_scene(QUICK, DISSIPATION + extra), tmp_path / str(k), MPI.COMM_SELF)
+            for k, extra in enumerate([[], ["solver.release_step=0.15",
+                                            "solver.target_iterations=2"]])]
+    assert all(r["completed"] for r in runs)
+    assert runs[1]["n_steps"] > runs[0]["n_steps"]
+    assert runs[1]["P_max_N"] == pytest.approx(runs[0]["P_max_N"], rel=5e-3)
+    for key in ("W_J", "G_f_J_m2"):
+        assert runs[1][key] == pytest.approx(runs[0][key], rel=1.5e-2), key
+
+
+def test_energy_balance_through_fracture_under_dissipation_control(shared_tmp):
+    """Geometric stage off (a potential exists): external work = stored + dissipated
+    within 0.5% over the whole run, every step included (no jump to close it), and
+    nearly all the work went into fracture."""
+    out = shared_tmp("dissipation_energy")
+    s = run_scene(load_scene(QUICK, DISSIPATION + ["model.geometric_stage=false"]), out)
+    assert s["completed"] and s["n_unstable_jumps"] == 0
+    assert s["energy_balance_error"] < 5e-3
+    assert s["dissipated_J"] > 0.9 * s["external_work_J"]
+
+
+@pytest.mark.serial
+def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
+    """Serial and mpirun -n 2 take the same steps to the same curve (1e-6): the branch
+    choices (held and following history, the symmetry nudge) do not depend on the
+    partition."""
+    base = CLI + ["run", str(QUICK), "--quiet"] + [a for d in DISSIPATION for a in ("--set", d)]
+    r = subprocess.run(base + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run(MPIRUN + base + ["--out", str(tmp_path / "p")], env=MPI_ENV,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    a, b = (np.array([[float(x["displacement_m"]), float(x["force_N"])]
+                      for x in _rows(tmp_path / d / "curve.csv")]) for d in ("s", "p"))
+    assert a.shape == b.shape
+    np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
