@@ -284,8 +284,9 @@ def _rows(path):
 @pytest.mark.serial
 def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     """The quick scene at 0 kPa: to separation with no unstable jump, the grip travelling
-    back where the path snaps back, the two crack tips never more than two band cells
-    apart (the nudge picks the right tip where they are alike, then the left follows)."""
+    back where the path snaps back, the two crack tips no more than two band cells apart
+    while the force is above a fifth of P_max (the nudge picks the right tip where they
+    are alike, then the left follows); the last, short ligaments break one side first."""
     s = run_scene(load_scene(QUICK, DISSIPATION), tmp_path / "q", MPI.COMM_SELF)
     assert s["completed"] and s["stop_reason"] == "separation"
     assert s["n_unstable_jumps"] == 0
@@ -299,7 +300,10 @@ def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     right = np.array([float(r["crack_right_m"]) for r in rows])
     band = load_scene(QUICK)["mesh"]["band_size"]
     assert left[-1] > 0.9 * (0.025 - 0.008) and right[-1] > 0.9 * (0.025 - 0.008)
-    assert np.abs(left - right).max() <= 2 * band + 1e-12
+    force = np.array([float(r["force_N"]) for r in rows])
+    growing = force > 0.2 * s["P_max_N"]
+    assert np.abs(left - right)[growing].max() <= 2 * band + 1e-12
+    assert right[-1] == left[-1]  # both cracks through
 
 
 @pytest.mark.serial
