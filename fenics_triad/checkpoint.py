@@ -9,6 +9,7 @@ keys may change) and the same number of ranks, since the arrays follow the parti
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from .errors import InputError
 __all__ = ["read", "restore", "write", "write_scene"]
 
 _FREE = ("solver", "output")  # sections a restart may change
+_REQUIRED = ("meta", "w", "lam", "sigma_scale", "ranks")
 
 
 def _dir(out: Path) -> Path:
@@ -76,11 +78,20 @@ def read(out: Path, scene: dict, comm) -> dict:
     """Load this rank's checkpoint or raise InputError (on every rank) naming what does
     not fit."""
     d, data, error = _dir(out), None, None
+    path = d / f"rank{comm.rank}.npz"
     try:
         saved_scene = json.loads((d / "scene.json").read_text())
-        data = dict(np.load(d / f"rank{comm.rank}.npz"))
-    except (OSError, ValueError) as e:
-        error = InputError("--restart", f"no readable checkpoint ({e})", str(out))
+        with np.load(path, allow_pickle=False) as npz:  # arrays only: nothing in it runs
+            data = dict(npz)
+        missing = [k for k in _REQUIRED if k not in data]
+        if missing or not isinstance(saved_scene, dict):
+            raise ValueError(f"missing {missing or 'scene'}")
+        json.loads(str(data["meta"]))
+    except FileNotFoundError as e:
+        error = InputError("--restart", f"no checkpoint ({e.filename} is missing)", str(out))
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
+        error = InputError("--restart", f"damaged checkpoint ({type(e).__name__}: "
+                           f"{str(e)[:80]})", str(path))
     if error is None and int(data["ranks"]) != comm.size:
         error = InputError("--restart", f"checkpoint written by {int(data['ranks'])} ranks, "
                            f"this run has {comm.size}", str(out))

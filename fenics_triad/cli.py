@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import csv
 import logging
+import math
 import signal
 import sys
 import time
@@ -86,8 +87,15 @@ def cmd_sweep(a) -> int:
     try:
         values = [float(v) for v in a.sigma_xx.split(",") if v.strip()]
     except ValueError:
-        raise InputError("--sigma-xx", f"expected comma-separated numbers (Pa), got "
-                         f"{a.sigma_xx!r}") from None
+        values = None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise InputError("--sigma-xx", f"expected comma-separated finite numbers (Pa), got "
+                         f"{a.sigma_xx[:40]!r}")
+    # every case's scene is checked before the first one runs
+    from .scene import load_scene
+
+    for v in values:
+        load_scene(a.scene, [*(a.set or []), f"loading.sigma_xx={v!r}"])
     out = Path(a.out)
     rows, stopped = [], []
     t0 = time.perf_counter()
@@ -101,6 +109,11 @@ def cmd_sweep(a) -> int:
         rows.append(s)
         if not s["completed"]:
             stopped.append(f"{v:g} Pa: {s['stop_reason']}")
+        if s["stop_reason"] == "interrupted":  # a signal stops the sweep, not the case
+            left = [f"{x:g}" for x in values[k + 1:]]
+            if left:
+                stopped.append(f"not run: {', '.join(left)} Pa")
+            break
     if MPI.COMM_WORLD.rank == 0:
         keys = ["sigma_xx_Pa", "P_d_N", "P_max_N", "G_f_J_m2", "completed", "n_steps",
                 "n_newton", "wall_s"]
@@ -111,9 +124,9 @@ def cmd_sweep(a) -> int:
                 w.writerow([s[k] for k in keys])
         print(f"{'sigma_xx [kPa]':>14} {'P_d [N]':>9} {'P_max [N]':>9} {'G_f [J/m2]':>10} done")
         for s in rows:
-            pd = f"{s['P_d_N']:9.3f}" if s["P_d_N"] is not None else f"{'-':>9}"
-            print(f"{s['sigma_xx_Pa'] / 1e3:14.1f} {pd} {s['P_max_N']:9.3f} "
-                  f"{s['G_f_J_m2']:10.3f} {s['completed']}")
+            pd, pm, gf = (f"{s[k]:{w}.3f}" if s[k] is not None else f"{'-':>{w}}"
+                          for k, w in (("P_d_N", 9), ("P_max_N", 9), ("G_f_J_m2", 10)))
+            print(f"{s['sigma_xx_Pa'] / 1e3:14.1f} {pd} {pm} {gf} {s['completed']}")
         if not a.no_plots:
             from .plots import plot_directory
 
@@ -139,37 +152,61 @@ def cmd_point(a) -> int:
     return 0
 
 
+EXIT_STATUS = """exit status:
+  0  the run (or every case of a sweep) is complete
+  2  bad input: one line on stderr naming the key and the file; nothing in --out touched
+  3  the solver could not go on, or a signal stopped the run: every converged step is on
+     disk (a sweep stops at its running case)"""
+
+
 def _parser():
-    p = argparse.ArgumentParser(prog="fenics-triad", description=__doc__.splitlines()[0])
+    from . import __version__
+
+    p = argparse.ArgumentParser(prog="fenics-triad", description=__doc__.splitlines()[0],
+                                epilog=EXIT_STATUS,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"fenics-triad {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run one gap-test scene")
-    r.add_argument("scene")
-    r.add_argument("--out")
+
+    def command(name, help):
+        return sub.add_parser(name, help=help, description=help, epilog=EXIT_STATUS,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+
+    r = command("run", "run one gap-test scene")
+    r.add_argument("scene", help="scene file (TOML)")
+    r.add_argument("--out", metavar="DIR", help="output directory (curve.csv, summary.json, "
+                   "fields.xdmf, checkpoint/)")
     r.add_argument("--restart", metavar="DIR",
                    help="continue the run in DIR from its last converged step")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scene key, e.g. loading.sigma_xx=384e3")
-    r.add_argument("--quiet", action="store_true")
+                   help="override a scene key, e.g. loading.sigma_xx=384e3 (repeatable)")
+    r.add_argument("--quiet", action="store_true", help="no progress and no summary line")
     r.set_defaults(func=cmd_run)
-    s = sub.add_parser("sweep", help="run a scene for several sigma_xx")
-    s.add_argument("scene")
-    s.add_argument("--sigma-xx", required=True, help="comma-separated values in Pa")
-    s.add_argument("--out", required=True)
-    s.add_argument("--set", action="append", metavar="KEY=VALUE")
-    s.add_argument("--quiet", action="store_true")
+    s = command("sweep", "run a scene for several sigma_xx")
+    s.add_argument("scene", help="scene file (TOML)")
+    s.add_argument("--sigma-xx", required=True, metavar="PA,PA,...",
+                   help="comma-separated values in Pa")
+    s.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory: one sub-directory per case, sweep.csv, plots")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scene key in every case (repeatable)")
+    s.add_argument("--quiet", action="store_true", help="no progress and no summary lines")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG/PDF plots")
-    s.add_argument("--experiment", default=None,
+    s.add_argument("--experiment", default=None, metavar="CSV",
                    help="measured curve CSV (displacement_m, force_N[, force_min_N, "
                    "force_max_N]) drawn beside the simulated ones")
     s.set_defaults(func=cmd_sweep)
-    pl = sub.add_parser("plot", help="plot existing results (a sweep or one case)")
-    pl.add_argument("directory")
-    pl.add_argument("--experiment", default=None, help="measured curve CSV, as for sweep")
+    pl = command("plot", "plot existing results (a sweep or one case)")
+    pl.add_argument("directory", help="a sweep's or a case's output directory")
+    pl.add_argument("--experiment", default=None, metavar="CSV",
+                    help="measured curve CSV, as for sweep")
     pl.set_defaults(func=cmd_plot)
-    m = sub.add_parser("point", help="material-point demo: uniaxial load-unload paths")
-    m.add_argument("--out", default="results/point")
-    m.add_argument("--params", default=None, help="parameter TOML (default: Table I)")
-    m.add_argument("--quiet", action="store_true")
+    m = command("point", "material-point demo: uniaxial load-unload paths")
+    m.add_argument("--out", default="results/point", metavar="DIR",
+                   help="output directory (default results/point)")
+    m.add_argument("--params", default=None, metavar="TOML",
+                   help="parameter file (default: Table I)")
+    m.add_argument("--quiet", action="store_true", help="no summary line")
     m.set_defaults(func=cmd_point)
     return p
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -26,7 +27,14 @@ from .constitutive import Effects, TriadComposite
 from .errors import InputError, SolverStopped
 from .knit import plain_jersey
 from .mesh import BOTTOM, LEFT, RIGHT, TOP, gap_test_mesh
-from .output import ResultWriter, prepare_directory, signals_deferred
+from .output import (
+    DirectoryLock,
+    ResultWriter,
+    completed_summary,
+    non_finite,
+    prepare_directory,
+    signals_deferred,
+)
 from .parameters import load_parameters
 from .pathfollow import DissipationPath, PathSettings
 from .problem import TriadProblem, cell_widths, crack_band_ratio
@@ -51,9 +59,6 @@ class GapTest:
         paper's plain jersey at the scene's stitch size)."""
         self.scene, self.comm = scene, comm
         g, m = scene["geometry"], scene["model"]
-        if m["dimension"] != 2:
-            raise InputError("model.dimension", "the gap test is 2D plane stress (3D: todo)",
-                             scene.get("source"))
         params = scene.get("parameters") or (m["parameters"] or None)
         try:
             self.params = load_parameters(params)
@@ -90,6 +95,8 @@ class GapTest:
             self.coarse = cell_widths(msh, normal_axis=1) > self.h_ref * (1 + 1e-9)
         self.sigma_scale = fem.Constant(msh, compat.ScalarType(0.0))
         sxx = scene["loading"]["sigma_xx"]
+        # a Constant, not a literal: the value never reaches the generated code
+        self.sigma_xx = fem.Constant(msh, compat.ScalarType(sxx))
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
         ex = ufl.as_vector([1.0, 0.0])
 
@@ -97,7 +104,7 @@ class GapTest:
             return ufl.dot(v, ex) * ds(RIGHT) - ufl.dot(v, ex) * ds(LEFT)
 
         def external(v):  # dead load sigma_xx per unit reference length (per thickness)
-            return self.sigma_scale * sxx * clip_travel(v)
+            return self.sigma_scale * self.sigma_xx * clip_travel(v)
 
         sol = scene["solver"]
         t0 = time.perf_counter()
@@ -236,6 +243,12 @@ def _band_cells(msh, band_height):
     return dmesh.locate_entities(msh, tdim, lambda x: np.abs(x[1]) <= band_height / 2 + 1e-12)
 
 
+#: The figures of a result: a run with any of them NaN or infinite is not complete (the
+#: energies are NaN by design where the model has no potential).
+RESULT_FIGURES = ("P_max_N", "G_f_J_m2", "W_J", "G_f_path_J_m2", "W_path_J", "W_to_P_max_J",
+                  "grip_travel_max_m", "external_work_J")
+
+
 def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
               restart: bool = False, triads=None) -> dict:
     """Run the gap test of a scene into out_dir; return the summary.
@@ -247,8 +260,16 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     wall0 = time.perf_counter()
     out = Path(out_dir)
     ckpt = checkpoint.read(out, scene, comm) if restart else None
-    out = prepare_directory(out_dir, comm, keep=restart)
+    if restart:
+        done = completed_summary(out, comm)
+        if done is not None:
+            if comm.rank == 0:
+                print(f"{out}: the run is complete; nothing to restart", file=sys.stderr)
+            return done
+    # every check (scene, parameters, mesh) comes before anything in out_dir is touched
     gt = GapTest(scene, comm, triads=triads)
+    lock = DirectoryLock(out, comm)
+    out = prepare_directory(out_dir, comm, keep=restart)
     p, s = gt.problem, gt.solver
     sol, load = scene["solver"], scene["loading"]
     H0 = scene["geometry"]["thickness"]
@@ -488,9 +509,13 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             if rows:
                 writer.fields(float(state["step"]))
             result = summary(completed, reason)
+            bad = non_finite({k: result[k] for k in RESULT_FIGURES})
+            if bad:  # an overflow is never a result
+                result.update(completed=False, stop_reason=f"non-finite result ({bad})")
             writer.summary(result)
             writer.close()
             s.destroy()
+            lock.release()
     return result
 
 

@@ -159,13 +159,10 @@ def _gap_test_mesh(scene: dict, comm):
         gmsh.option.setNumber("General.Terminal", 0)
         error = None
         if m["file"]:
-            path = Path(m["file"])
             try:
-                if not path.is_file():
-                    raise OSError("no such file")
-                gmsh.open(str(path))
-                if not gmsh.model.getEntities(2):
-                    raise OSError("no 2D cells")
+                _open_mesh_file(m["file"], scene)
+            except InputError as ex:
+                error = ex.expected
             except Exception as ex:  # gmsh raises plain Exception on unreadable files
                 error = str(ex).splitlines()[0] if str(ex) else type(ex).__name__
         else:
@@ -179,10 +176,50 @@ def _gap_test_mesh(scene: dict, comm):
     if error:
         if comm.rank == rank:
             gmsh.finalize()
-        raise InputError("mesh.file", f"cannot read mesh {m['file']} ({error})",
+        raise InputError("mesh.file", f"cannot use mesh {m['file']}: {error}",
                          scene.get("source"))
     msh, _, facets = compat.model_to_mesh(gmsh.model if comm.rank == rank else None, comm,
                                           rank, gdim=2)
     if comm.rank == rank:
         gmsh.finalize()
     return msh, facets
+
+
+#: The first line of a gmsh mesh file, ASCII or binary (format 2 and 4).
+MSH_HEADER = b"$MeshFormat"
+
+
+def _open_mesh_file(name: str, scene: dict) -> None:
+    """Load a user's mesh into gmsh: a ``.msh`` file (mesh data only, decided by extension
+    and by content) with the physical groups of a generated mesh, or InputError.
+
+    gmsh executes a .geo script (and the ``<file>.opt`` script beside any file it opens),
+    so the file's bytes are copied to a private directory and opened from there: nothing
+    beside the user's file is read."""
+    import tempfile
+
+    import gmsh
+
+    from .scene import MAX_MESH_BYTES, read_bytes
+
+    if not name.lower().endswith(".msh"):
+        raise InputError("mesh.file", "expected a gmsh .msh mesh (data); scripts such as "
+                         ".geo are not read")
+    data = read_bytes(name, "mesh.file", MAX_MESH_BYTES)
+    if not data.lstrip()[:len(MSH_HEADER)] == MSH_HEADER:
+        raise InputError("mesh.file", "not a gmsh .msh file (no $MeshFormat header)")
+    with tempfile.TemporaryDirectory() as tmp:
+        copy = Path(tmp) / "mesh.msh"
+        copy.write_bytes(data)
+        gmsh.open(str(copy))
+    if not gmsh.model.getEntities(2):
+        raise InputError("mesh.file", "no 2D cells")
+    groups = {dim: {tag for _, tag in gmsh.model.getPhysicalGroups(dim)} for dim in (1, 2)}
+    needed = {BOTTOM: "BOTTOM (grip)", TOP: "TOP (grip)"}
+    if scene["loading"]["sigma_xx"]:
+        needed.update({LEFT: "LEFT (clips)", RIGHT: "RIGHT (clips)"})
+    missing = [f"{tag} {what}" for tag, what in needed.items() if tag not in groups[1]]
+    if not groups[2]:
+        missing.insert(0, "a 2D physical group (the cells)")
+    if missing:
+        raise InputError("mesh.file", "missing physical groups: " + ", ".join(missing))

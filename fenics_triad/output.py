@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import fcntl
 import json
 import math
 import signal
@@ -21,7 +22,8 @@ from dolfinx.io import XDMFFile
 from . import compat
 from .errors import InputError
 
-__all__ = ["CURVE_COLUMNS", "ResultWriter", "prepare_directory", "signals_deferred"]
+__all__ = ["CURVE_COLUMNS", "DirectoryLock", "ResultWriter", "completed_summary", "non_finite",
+           "prepare_directory", "signals_deferred", "strict_json"]
 
 CURVE_COLUMNS = [
     "step", "phase", "control", "displacement_m", "force_N", "crack_opening_m",
@@ -57,6 +59,86 @@ def signals_deferred(signums=(signal.SIGINT, signal.SIGTERM)):
                 handler(n, None)
             elif handler == signal.SIG_DFL:
                 signal.raise_signal(n)
+
+
+#: Locks this process holds, by directory: a run that failed before releasing its lock
+#: leaves it here, and the next run of this process in that directory takes it over.
+_HELD: dict[str, object] = {}
+
+
+class DirectoryLock:
+    """An exclusive lock on an output directory (rank 0, ``DIR/.lock``, flock), so that a
+    second run into the same directory is refused (InputError) instead of interleaving
+    its files with the first's. The OS drops it when the process ends."""
+
+    NAME = ".lock"
+
+    def __init__(self, path, comm):
+        self.comm, self.fh = comm, None
+        key, err = str(Path(path).resolve()), None
+        if comm.rank == 0:
+            stale = _HELD.pop(key, None)
+            if stale is not None:
+                stale.close()
+            try:
+                Path(path).mkdir(parents=True, exist_ok=True)
+                self.fh = open(Path(path) / self.NAME, "a")
+                fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                _HELD[key] = self.fh
+            except BlockingIOError:
+                self.fh.close()
+                self.fh = None
+                err = "another fenics-triad run is writing to this directory"
+            except OSError as e:
+                err = f"cannot write there ({e.strerror or e})"
+        self._key = key
+        err = comm.bcast(err, root=0)
+        if err:
+            raise InputError("output.directory", err, str(path))
+
+    def release(self) -> None:
+        if self.fh is not None:
+            _HELD.pop(self._key, None)
+            self.fh.close()  # closing drops the flock
+            self.fh = None
+
+
+def non_finite(data: dict) -> str:
+    """The keys of ``data`` (nested) whose number is NaN or infinite, comma-separated."""
+    bad = []
+    for k, v in data.items():
+        if isinstance(v, dict):
+            inner = non_finite(v)
+            bad += [f"{k}.{i}" for i in inner.split(", ")] if inner else []
+        elif isinstance(v, float | np.floating) and not math.isfinite(v):
+            bad.append(str(k))
+    return ", ".join(bad)
+
+
+def strict_json(data) -> str:
+    """JSON with every non-finite number as null (json's NaN and Infinity are not JSON)."""
+    def clean(v):
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [clean(x) for x in v]
+        if isinstance(v, np.generic):
+            v = v.item()
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        return v
+    return json.dumps(clean(data), indent=2, allow_nan=False) + "\n"
+
+
+def completed_summary(path, comm) -> dict | None:
+    """The summary of a complete run in ``path``, else None (read on rank 0)."""
+    done = None
+    if comm.rank == 0:
+        with contextlib.suppress(OSError, ValueError):
+            data = json.loads((Path(path) / "summary.json").read_text())
+            if isinstance(data, dict) and data.get("completed") is True:
+                done = data
+    return comm.bcast(done, root=0)
 
 
 def prepare_directory(path, comm, keep: bool = False) -> Path:
@@ -166,10 +248,8 @@ class ResultWriter:
 
     def summary(self, data: dict) -> None:
         if self.comm.rank == 0:
-            clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                     for k, v in data.items()}
             tmp = self.dir / "summary.json.tmp"
-            tmp.write_text(json.dumps(clean, indent=2, default=_json_default) + "\n")
+            tmp.write_text(strict_json(data))
             tmp.replace(self.dir / "summary.json")
 
     def close(self) -> None:
@@ -185,9 +265,3 @@ def _fmt(v):
     if isinstance(v, float | np.floating):
         return f"{float(v):.10g}"
     return v
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(type(o))

@@ -16,8 +16,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .errors import InputError
 
 __all__ = [
@@ -195,6 +193,9 @@ def axial_law_jump(d: YarnAxialDamage) -> tuple[float, float]:
     return stage2, stage3
 
 
+#: Largest magnitude of a parameter in SI units (a modulus of 1e12 Pa is diamond's).
+MAX_MAGNITUDE = 1e12
+
 #: Largest jump of eq. (19) at eps_N1 accepted as continuous.
 AXIAL_JUMP_TOL = 5e-3
 
@@ -269,8 +270,16 @@ def _build(cls, section: str, values: Mapping[str, Any]):
     for key, v in values.items():
         if key not in names:
             raise InputError(f"{section}.{key}", f"unknown key; expected one of {sorted(names)}")
-        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
-            raise InputError(f"{section}.{key}", f"expected a finite number, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            shown = repr(v) if len(repr(v)) <= 40 else repr(v)[:37] + "..."
+            raise InputError(f"{section}.{key}", f"expected a number, got {shown}")
+        try:
+            x = float(v)
+        except OverflowError:
+            raise InputError(f"{section}.{key}", "number too large") from None
+        if not (math.isfinite(x) and abs(x) <= MAX_MAGNITUDE):
+            raise InputError(f"{section}.{key}", f"must be a finite number of magnitude at "
+                             f"most {MAX_MAGNITUDE:g} (SI units), got {x:g}")
     return cls(**{k: float(v) for k, v in values.items()})
 
 
@@ -283,11 +292,8 @@ def load_parameters(params: Parameters | Mapping | str | Path | None = None) -> 
         return params
     if isinstance(params, Mapping):
         return Parameters.from_mapping(params)
+    from .scene import parse_toml
+
     path = Path(params)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise InputError("parameters", f"cannot read file ({e.strerror})", str(path)) from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError("parameters", f"malformed TOML ({e})", str(path)) from None
+    data = parse_toml(path, "parameters")
     return Parameters.from_mapping(data, source=str(path))

@@ -106,12 +106,15 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
         sx = np.array([k["summary"]["sigma_xx_Pa"] for k in data]) / 1e3
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.5))
         for ax, key, lab in ((a1, "P_max_N", "P_max [N]"), (a2, "G_f_J_m2", "G_f [J/m^2]")):
-            vals = np.array([k["summary"][key] for k in data])
-            done = np.array([k["summary"]["completed"] for k in data])
-            ax.plot(sx, vals, "-", color="C0")
-            ax.plot(sx[done], vals[done], "o", color="C0", label="complete")
+            vals = np.array([k["summary"][key] if k["summary"][key] is not None
+                             else np.nan for k in data], dtype=float)
+            done = np.array([k["summary"]["completed"] is True for k in data])
+            # the line joins complete cases only: a stopped case is a bound, not a point
+            # of the trend
+            ax.plot(sx[done], vals[done], "o-", color="C0", label="complete")
             if (~done).any():
-                ax.plot(sx[~done], vals[~done], "x", color="C3", label="stopped (bound)")
+                ax.plot(sx[~done], vals[~done], "x", color="C3", ls="none",
+                        label="stopped (not a result)")
             ax.set_xlabel("sigma_xx [kPa]")
             ax.set_ylabel(lab)
             ax.legend(fontsize=8)

@@ -7,84 +7,207 @@ listed in ``ASSUMED``. A scene is data only: nothing in it is evaluated.
 from __future__ import annotations
 
 import copy
+import dataclasses
+import math
+import os
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any
 
 from .errors import InputError
 
-__all__ = ["ASSUMED", "DEFAULTS", "apply_override", "load_scene", "reference_markdown",
+__all__ = ["ASSUMED", "DEFAULTS", "SCHEMA", "Key", "apply_override", "estimated_cells",
+           "load_scene", "parse_toml", "read_bytes", "read_text", "reference_markdown",
            "validate_scene"]
 
-DEFAULTS: dict[str, dict[str, Any]] = {
+@dataclasses.dataclass(frozen=True)
+class Key:
+    """One scene key: its default, unit, admissible values and meaning.
+
+    Numbers are admissible in [low, high] (an open end where ``low_open`` /
+    ``high_open``), and always finite; strings with ``choices`` only as one of them.
+    """
+
+    default: Any
+    unit: str
+    meaning: str
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple = ()
+
+    def admissible(self) -> str:
+        if self.choices:
+            return " \\| ".join(f'"{c}"' if isinstance(c, str) else str(c)
+                                for c in self.choices)
+        if self.low is None:
+            return ""
+        return (("(" if self.low_open else "[") + f"{self.low:g}, {self.high:g}"
+                + (")" if self.high_open else "]"))
+
+    def check(self, name: str, value, source: str):
+        """Return the value in its type (floats as float) or raise InputError."""
+        d = self.default
+        if isinstance(d, bool):
+            ok = isinstance(value, bool)
+        elif isinstance(d, int):
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        elif isinstance(d, float):
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+        else:
+            ok = isinstance(value, str)
+        if not ok:
+            shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+            raise InputError(name, f"expected {_TYPE_NAMES[type(d)]}, got {shown}", source)
+        if isinstance(d, float):
+            try:
+                value = float(value)
+            except OverflowError:
+                raise InputError(name, "number too large", source) from None
+            if not math.isfinite(value):
+                raise InputError(name, f"must be a finite number, got {value}", source)
+        if self.choices and value not in self.choices:
+            raise InputError(name, f"expected one of {self.admissible()}, got "
+                             f"{str(value)[:40]!r}", source)
+        if self.low is not None and not isinstance(d, bool):
+            below = value <= self.low if self.low_open else value < self.low
+            above = value >= self.high if self.high_open else value > self.high
+            if below or above:
+                shown = f"{value:g}" if isinstance(value, float) or abs(value) < 1e15 \
+                    else f"an integer of {len(str(abs(value)))} digits"
+                raise InputError(name, f"must be in {self.admissible()}"
+                                 f"{' ' + self.unit if self.unit else ''}, got {shown}",
+                                 source)
+        return value
+
+
+_TYPE_NAMES = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
+
+
+def _len(default, meaning, low=0.0, high=10.0, low_open=True):  # a length in m
+    return Key(default, "m", meaning, low, high, low_open=low_open)
+
+
+def _frac(default, meaning, low=0.0, high=1.0, low_open=True, high_open=False):
+    return Key(default, "", meaning, low, high, low_open, high_open)
+
+
+def _count(default, meaning, low=1, high=10**6):
+    return Key(default, "", meaning, low, high)
+
+
+def _choice(default, meaning, *choices):
+    return Key(default, "", meaning, choices=choices)
+
+
+def _flag(default, meaning):
+    return Key(default, "", meaning)
+
+
+#: Every scene key. A scene file may give any subset; the rest take these defaults.
+SCHEMA: dict[str, dict[str, Key]] = {
     "geometry": {
-        "width": 0.05,  # m, specimen width (x)
-        "height": 0.05,  # m, gauge height between the grips (y)
-        "thickness": 1.5e-3,  # m, H0
-        "notch_length": 0.016,  # m, C0 = four stitch widths
-        "notch_width": 0.5e-3,  # m, slot cut by the blade
-        "stitch_width": 4.0e-3,  # m, wale spacing (RVE width)
-        "stitch_height": 2.865e-3,  # m, course spacing
-        "clip_extent": 1.0,  # clips end at |y| = clip_extent * height / 2
-        "clip_gap": 0.0,  # m, side segment |y| < clip_gap / 2 left free (clips off the crack)
+        "width": _len(0.05, "specimen width (x)"),
+        "height": _len(0.05, "gauge height between the grips (y)"),
+        "thickness": _len(1.5e-3, "H0", high=1.0),
+        "notch_length": _len(0.016, "C0 = four stitch widths"),
+        "notch_width": _len(0.5e-3, "slot cut by the blade", high=1.0),
+        "stitch_width": _len(4.0e-3, "wale spacing (RVE width)", high=1.0),
+        "stitch_height": _len(2.865e-3, "course spacing", high=1.0),
+        "clip_extent": _frac(1.0, "clips end at \\|y\\| = clip_extent * height / 2"),
+        "clip_gap": _len(0.0, "side segment \\|y\\| < clip_gap / 2 left free (clips off "
+                         "the crack)", low_open=False),
     },
     "mesh": {
-        "file": "",  # a user mesh (.msh with the same physical groups); "" = generate
-        "far_size": 4.0e-3,  # m
-        "band_size": 1.0e-3,  # m, cell size in the band, = the height of its crack row
-        "band_height": 8.0e-3,  # m, height of the refined band around y = 0
-        "band_cell_length": 0.0,  # m, band cells' length along the crack; 0 = band_size
-        "notch_size": 0.0,  # m, cell size around the slot; 0 = the band cells' smaller side
+        "file": Key("", "", "a user mesh (gmsh .msh, data only, with the physical groups "
+                    "of a generated one); \"\" = generate"),
+        "far_size": _len(4.0e-3, "cell size away from the band"),
+        "band_size": _len(1.0e-3, "cell size in the band, = the height of its crack row"),
+        "band_height": _len(8.0e-3, "height of the refined band around y = 0"),
+        "band_cell_length": _len(0.0, "band cells' length along the crack; 0 = band_size",
+                                 low_open=False),
+        "notch_size": _len(0.0, "cell size around the slot; 0 = the band cells' smaller "
+                           "side", low_open=False),
+        "max_cells": _count(2_000_000, "refuse a mesh estimated to have more cells",
+                            high=10**8),
     },
     "loading": {
-        "sigma_xx": 0.0,  # Pa, crack-parallel dead-load stress on the clip edges
-        "ramp_steps": 4,  # load steps of the sigma_xx ramp (grips held)
-        "grip_x": "clamped",  # "clamped" or "sliding": the grips' x constraint
-        "max_grip_travel": 0.04,  # m, stop if separation is not reached before
+        "sigma_xx": Key(0.0, "Pa", "crack-parallel dead-load stress on the clip edges",
+                        -1e8, 1e8),
+        "ramp_steps": _count(4, "load steps of the sigma_xx ramp (grips held)"),
+        "grip_x": _choice("clamped", "the grips' x constraint", "clamped", "sliding"),
+        "max_grip_travel": _len(0.04, "stop if separation is not reached before"),
     },
     "model": {
-        "parameters": "",  # TOML parameter file; "" = Table I (or the [parameters] table)
-        "strain": "hencky",  # small | green | hencky
-        "dimension": 2,  # 2 = plane stress (3D solids: material point only, not yet here)
-        "degree": 1,  # Lagrange degree of u (1 or 2; e33 is DG of degree - 1)
-        "quadrature_degree": 1,  # dx rule; the history lives at its points
-        "matrix_damage": True,  # eqs. (13)-(15)
-        "yarn_axial_damage": True,  # eq. (19)
-        "yarn_transverse_damage": True,  # eqs. (17), (20)
-        "geometric_stage": True,  # eqs. (10)-(11)
-        "triad_count": 16,  # 16 (the paper), or 8, 4, 2, 1: neighbours merged by weight
-        "crack_band": True,  # scale the softening branches by h / h_ref
-        "h_ref": 0.0,  # m, crack-band reference width; 0 = one stitch width
-        "band_energy": "total",  # the band keeps per crack area: each law's total | post_onset
-        "band_axis": "opening",  # the band stretches each law along the opening | its strain
-        "band_start": "peak",  # each law's band branch from the crack-row point's peak | its onset
+        "parameters": Key("", "", "TOML parameter file; \"\" = Table I (or the "
+                          "[parameters] table)"),
+        "strain": _choice("hencky", "strain measure", "small", "green", "hencky"),
+        "dimension": Key(2, "", "2 = plane stress (3D solids: material point only, not "
+                         "yet here)", choices=(2, 3)),
+        "degree": Key(1, "", "Lagrange degree of u (e33 is DG of degree - 1)",
+                      choices=(1, 2)),
+        "quadrature_degree": _count(1, "dx rule; the history lives at its points", high=8),
+        "matrix_damage": _flag(True, "eqs. (13)-(15)"),
+        "yarn_axial_damage": _flag(True, "eq. (19)"),
+        "yarn_transverse_damage": _flag(True, "eqs. (17), (20)"),
+        "geometric_stage": _flag(True, "eqs. (10)-(11)"),
+        "triad_count": Key(16, "", "16 (the paper), or fewer: neighbours merged by weight",
+                           choices=(16, 8, 4, 2, 1)),
+        "crack_band": _flag(True, "scale the softening branches by h / h_ref"),
+        "h_ref": _len(0.0, "crack-band reference width; 0 = one stitch width", high=1.0,
+                      low_open=False),
+        "band_energy": _choice("total", "the band keeps per crack area: each law's total "
+                               "or its post-onset part", "total", "post_onset"),
+        "band_axis": _choice("opening", "the band stretches each law along the opening or "
+                             "its strain", "opening", "strain"),
+        "band_start": _choice("peak", "each law's band branch from the crack-row point's "
+                              "peak or its onset", "peak", "onset"),
     },
     "solver": {
-        "scheme": "staggered",  # staggered | implex | implicit: how damage is integrated
-        "control": "crack_opening",  # crack_opening | grip | dissipation (scheme implicit)
-        "initial_step": 2.0e-5,  # m of the control variable (opening, or grip)
-        "min_step": 1.0e-9,  # m; a step cut below it stops the run (exit 3)
-        "max_step": 2.0e-4,  # m
-        "release_step": 0.3,  # dissipation: largest step's release, of one crack-row cell's energy
-        "release_switch": 1.0e-4,  # dissipation control once a step releases this of the ligament's
-        "target_iterations": 4,  # dissipation: Newton iterations per step the step size aims at
-        "damage_tolerance": 0.1,  # step control: max |omega_step - omega_predicted| target
-        "stagger_tolerance": 1.0e-3,  # staggered: passes until max |delta omega| below this
-        "max_staggers": 30,  # staggered: fixed-point passes per step before a cut
-        "rtol": 1.0e-6,  # Newton: residual norm relative to the unconstrained one
-        "atol": 1.0e-10,  # Newton: absolute residual norm
-        "max_iterations": 40,  # Newton iterations per solve
-        "max_steps": 3000,  # steps of the opening phase
-        "damage_cap": 0.999999,  # damage at most this: residual stiffness 1 - cap (Abaqus DMAX)
-        "stop_force_fraction": 0.01,  # separation: force below this fraction of P_max
-        "tail_grip_fraction": 0.2,  # P/P_max under which stalled opening control yields to grip
+        "scheme": _choice("staggered", "how damage is integrated", "staggered", "implex",
+                          "implicit"),
+        "control": _choice("crack_opening", "path control (dissipation: scheme implicit)",
+                           "crack_opening", "grip", "dissipation"),
+        "initial_step": _len(2.0e-5, "first step of the control variable (opening, or "
+                             "grip)", high=1.0),
+        "min_step": _len(1.0e-9, "a step cut below it stops the run (exit 3)", high=1.0),
+        "max_step": _len(2.0e-4, "largest step of the control variable", high=1.0),
+        "release_step": _frac(0.3, "dissipation: largest step's release, of one crack-row "
+                              "cell's energy", high=10.0),
+        "release_switch": _frac(1.0e-4, "dissipation control once a step releases this "
+                                "of the ligament's", high_open=True),
+        "target_iterations": _count(4, "dissipation: Newton iterations per step the step "
+                                    "size aims at", high=1000),
+        "damage_tolerance": _frac(0.1, "step control: max \\|omega_step - "
+                                  "omega_predicted\\| target"),
+        "stagger_tolerance": _frac(1.0e-3, "staggered: passes until max \\|delta omega\\| "
+                                   "below this"),
+        "max_staggers": _count(30, "staggered: fixed-point passes per step before a cut"),
+        "rtol": _frac(1.0e-6, "Newton: residual norm relative to the unconstrained one",
+                      high_open=True),
+        "atol": Key(1.0e-10, "", "Newton: absolute residual norm", 0.0, 1e3, low_open=True),
+        "max_iterations": _count(40, "Newton iterations per solve", high=10_000),
+        "max_steps": _count(3000, "steps of the opening phase", high=10**7),
+        "damage_cap": _frac(0.999999, "damage at most this: residual stiffness 1 - cap "
+                            "(Abaqus DMAX)", high_open=True),
+        "stop_force_fraction": _frac(0.01, "separation: force below this fraction of "
+                                     "P_max", high_open=True),
+        "tail_grip_fraction": _frac(0.2, "P/P_max under which stalled opening control "
+                                    "yields to grip", low_open=False, high_open=True),
     },
     "output": {
-        "directory": "results",  # (the command line's --out wins)
-        "fields": True,  # write fields.xdmf
-        "fields_every": 10,  # steps between field frames (stages are always written)
+        "directory": Key("results", "", "(the command line's --out wins)"),
+        "fields": _flag(True, "write fields.xdmf"),
+        "fields_every": _count(10, "steps between field frames (stages are always "
+                               "written)"),
     },
 }
+
+#: The defaults alone, section by section.
+DEFAULTS: dict[str, dict[str, Any]] = {sec: {k: key.default for k, key in table.items()}
+                                       for sec, table in SCHEMA.items()}
 
 ASSUMED = {
     "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_width",
@@ -93,33 +216,9 @@ ASSUMED = {
     "mesh.band_size", "mesh.band_height", "solver.damage_cap",
 }
 
-_CHOICES = {
-    "loading.grip_x": ("clamped", "sliding"),
-    "model.strain": ("small", "green", "hencky"),
-    "model.band_energy": ("total", "post_onset"),
-    "model.band_axis": ("opening", "strain"),
-    "model.band_start": ("onset", "peak"),
-    "solver.scheme": ("implicit", "implex", "staggered"),
-    "solver.control": ("dissipation", "crack_opening", "grip"),
-}
-_POSITIVE = {
-    "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_length",
-    "geometry.notch_width", "geometry.stitch_width", "geometry.stitch_height",
-    "mesh.far_size", "mesh.band_size", "mesh.band_height", "loading.max_grip_travel",
-    "solver.initial_step", "solver.min_step", "solver.max_step", "solver.damage_tolerance",
-    "solver.stagger_tolerance", "solver.rtol", "solver.atol", "solver.release_step",
-    "solver.release_switch",
-}
-
-
-def _type_ok(default, value) -> bool:
-    if isinstance(default, bool):
-        return isinstance(value, bool)
-    if isinstance(default, int):
-        return isinstance(value, int) and not isinstance(value, bool)
-    if isinstance(default, float):
-        return isinstance(value, int | float) and not isinstance(value, bool)
-    return isinstance(value, type(default))
+#: Largest scene, parameter or mesh file read (bytes).
+MAX_TEXT_BYTES = 1 << 20
+MAX_MESH_BYTES = 1 << 30
 
 
 def validate_scene(data: dict, source: str = "scene") -> dict:
@@ -131,34 +230,23 @@ def validate_scene(data: dict, source: str = "scene") -> dict:
                 raise InputError("parameters", "expected a table", source)
             scene["parameters"] = table
             continue
-        if section not in DEFAULTS:
-            raise InputError(section, f"unknown section; expected one of "
-                             f"{sorted([*DEFAULTS, 'parameters'])}", source)
+        if section not in SCHEMA:
+            raise InputError(str(section)[:40], f"unknown section; expected one of "
+                             f"{sorted([*SCHEMA, 'parameters'])}", source)
         if not isinstance(table, dict):
             raise InputError(section, "expected a table", source)
         for key, value in table.items():
-            name = f"{section}.{key}"
-            if key not in DEFAULTS[section]:
+            name = f"{section}.{str(key)[:40]}"
+            if key not in SCHEMA[section]:
                 raise InputError(name, f"unknown key; expected one of "
-                                 f"{sorted(DEFAULTS[section])}", source)
-            default = DEFAULTS[section][key]
-            if not _type_ok(default, value):
-                raise InputError(name, f"expected {type(default).__name__}, got {value!r}",
-                                 source)
-            scene[section][key] = float(value) if isinstance(default, float) else value
+                                 f"{sorted(SCHEMA[section])}", source)
+            scene[section][key] = SCHEMA[section][key].check(name, value, source)
     _check(scene, source)
     return scene
 
 
 def _check(s: dict, source: str) -> None:
-    for name in _POSITIVE:
-        sec, key = name.split(".")
-        if not s[sec][key] > 0:
-            raise InputError(name, f"must be > 0, got {s[sec][key]}", source)
-    for name, choices in _CHOICES.items():
-        sec, key = name.split(".")
-        if s[sec][key] not in choices:
-            raise InputError(name, f"expected one of {choices}, got {s[sec][key]!r}", source)
+    """The conditions that couple keys."""
     g, m = s["geometry"], s["mesh"]
     if not g["notch_length"] < g["width"] - 2 * m["band_size"]:
         raise InputError("geometry.notch_length",
@@ -166,8 +254,6 @@ def _check(s: dict, source: str) -> None:
                          "less two band elements", source)
     if not g["notch_width"] < m["band_height"] < g["height"]:
         raise InputError("mesh.band_height", "need notch_width < band_height < height", source)
-    if not 0 < g["clip_extent"] <= 1:
-        raise InputError("geometry.clip_extent", "must be in (0, 1]", source)
     if not 0 <= g["clip_gap"] < g["clip_extent"] * g["height"]:
         raise InputError("geometry.clip_gap", "must be in [0, clip_extent * height)", source)
     if not m["band_size"] < m["band_height"]:
@@ -194,28 +280,69 @@ def _check(s: dict, source: str) -> None:
     if not 1 <= sol["target_iterations"] <= sol["max_iterations"]:
         raise InputError("solver.target_iterations", "must be in [1, solver.max_iterations]",
                          source)
-    if s["model"]["dimension"] not in (2, 3):
-        raise InputError("model.dimension", "expected 2 or 3", source)
-    if s["model"]["triad_count"] not in (1, 2, 4, 8, 16):
-        raise InputError("model.triad_count", "expected 16, 8, 4, 2 or 1 (merged triads)",
-                         source)
-    if s["model"]["degree"] not in (1, 2):
-        raise InputError("model.degree", "expected 1 or 2", source)
+    if s["model"]["dimension"] != 2:
+        raise InputError("model.dimension", "the gap test is 2D plane stress (3D solids: "
+                         "the material point only)", source)
+    if not m["file"]:
+        n = estimated_cells(s)
+        if n > m["max_cells"]:
+            raise InputError("mesh.max_cells", f"the generated mesh would have about {n:.3g} "
+                             f"cells, more than mesh.max_cells = {m['max_cells']}; coarsen "
+                             "mesh.band_size or mesh.far_size, or raise the limit", source)
     if s["model"]["degree"] == 2 and s["model"]["quadrature_degree"] < 2:
         raise InputError("model.quadrature_degree", "P2 needs a rule of degree >= 2 (with one "
                          "point the DG1 e33 is not determined)", source)
-    if not 1 <= s["model"]["quadrature_degree"] <= 8:
-        raise InputError("model.quadrature_degree", "expected 1..8", source)
-    if s["loading"]["ramp_steps"] < 1 or s["solver"]["max_steps"] < 1:
-        raise InputError("loading.ramp_steps", "ramp_steps and max_steps must be >= 1", source)
-    if s["solver"]["max_staggers"] < 1:
-        raise InputError("solver.max_staggers", "must be >= 1", source)
-    if not 0 <= s["solver"]["tail_grip_fraction"] < 1:
-        raise InputError("solver.tail_grip_fraction", "must be in [0, 1)", source)
-    if not 0 < s["solver"]["damage_cap"] <= 1:
-        raise InputError("solver.damage_cap", "must be in (0, 1]", source)
-    if s["output"]["fields_every"] < 1:
-        raise InputError("output.fields_every", "must be >= 1", source)
+
+
+def estimated_cells(s: dict) -> float:
+    """Triangles of the generated mesh, estimated from the sizes: band and far field at
+    their sizes, the grading between them left out (the shipped scenes have 1.1-2.1x
+    this many)."""
+    g, m = s["geometry"], s["mesh"]
+    band = g["width"] * m["band_height"] / (m["band_size"] * (m["band_cell_length"]
+                                                               or m["band_size"]))
+    far = g["width"] * (g["height"] - m["band_height"]) / m["far_size"] ** 2
+    return 2.0 * (band + far)
+
+
+def read_text(path: str | Path, key: str, limit: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of a regular file below ``limit`` bytes, or InputError naming it."""
+    data = read_bytes(path, key, limit)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(key, f"not UTF-8 text (byte {e.start})", str(path)) from None
+
+
+def read_bytes(path: str | Path, key: str, limit: int) -> bytes:
+    """The bytes of a regular file below ``limit`` bytes, or InputError naming it.
+
+    A FIFO, device or directory is refused before it is opened (reading one could hang
+    or never end)."""
+    try:
+        if "\0" in str(path):
+            raise InputError(key, "a path with a NUL character", repr(str(path))[:60])
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(key, "not a regular file", str(path))
+        if st.st_size > limit:
+            raise InputError(key, f"file larger than {limit} bytes", str(path))
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as e:
+        raise InputError(key, f"cannot read file ({e.strerror})", str(path)) from None
+    if len(data) > limit:
+        raise InputError(key, f"file larger than {limit} bytes", str(path))
+    return data
+
+
+def parse_toml(path: Path, key: str) -> dict:
+    """A TOML file's data, or InputError naming the file (see :func:`read_text`)."""
+    text = read_text(path, key)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(key, f"malformed TOML ({e})", str(path)) from None
 
 
 def _parse_value(text: str):
@@ -231,22 +358,18 @@ def apply_override(data: dict, assignment: str, source: str = "--set") -> None:
     if "=" not in assignment or "." not in assignment.split("=", 1)[0]:
         raise InputError(assignment, "expected section.key=value", source)
     name, text = assignment.split("=", 1)
-    sec, key = name.strip().split(".", 1)
-    data.setdefault(sec, {})
-    if not isinstance(data[sec], dict):
-        raise InputError(sec, "expected a table", source)
-    data[sec][key] = _parse_value(text.strip())
+    *tables, key = name.strip().split(".")  # parameters.matrix.E: a table in a table
+    for i, t in enumerate(tables):
+        data = data.setdefault(t, {})
+        if not isinstance(data, dict):
+            raise InputError(".".join(tables[:i + 1]), "is not a table", source)
+    data[key] = _parse_value(text.strip())
 
 
 def load_scene(path: str | Path, overrides=()) -> dict:
     """Read, override and validate a scene file; parameter paths resolve beside it."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise InputError("scene", f"cannot read file ({e.strerror})", str(path)) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise InputError("scene", f"malformed TOML ({e})", str(path)) from None
+    data = parse_toml(path, "scene")
     for a in overrides:
         apply_override(data, a)
     scene = validate_scene(data, str(path))
@@ -259,28 +382,15 @@ def load_scene(path: str | Path, overrides=()) -> dict:
 
 
 def reference_markdown() -> str:
-    """Every scene key as a markdown table: default, meaning (with unit), assumed or not.
-
-    The meanings are the comments beside ``DEFAULTS`` in this file, so the table cannot
-    drift from the code.
-    """
-    import inspect
-    import re
-
-    notes, section = {}, None
-    for line in inspect.getsource(inspect.getmodule(reference_markdown)).splitlines():
-        m = re.match(r'\s{4}"(\w+)": \{', line)
-        if m:
-            section = m.group(1)
-        m = re.match(r'\s{8}"(\w+)": .*?(?:#\s*(.*))?$', line)
-        if m and section:
-            notes[f"{section}.{m.group(1)}"] = (m.group(2) or "").strip().replace("|", "\\|")
-    rows = ["| key | default | meaning | assumed |", "|---|---|---|---|"]
-    for section, table in DEFAULTS.items():
-        for key, value in table.items():
-            name = f"{section}.{key}"
+    """Every scene key as a markdown table: default, unit, admissible values, meaning,
+    assumed or not; generated from :data:`SCHEMA`, so it cannot drift from the code."""
+    rows = ["| key | default | unit | admissible | meaning | assumed |",
+            "|---|---|---|---|---|---|"]
+    for section, table in SCHEMA.items():
+        for key, k in table.items():
+            name, value = f"{section}.{key}", k.default
             shown = f'"{value}"' if isinstance(value, str) else str(value).lower() \
                 if isinstance(value, bool) else repr(value)
-            rows.append(f"| `{name}` | {shown} | {notes.get(name, '')} | "
+            rows.append(f"| `{name}` | {shown} | {k.unit} | {k.admissible()} | {k.meaning} | "
                         f"{'yes' if name in ASSUMED else ''} |")
     return "\n".join(rows)

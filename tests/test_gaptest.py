@@ -178,6 +178,10 @@ BAD = [
     ("[mesh]\nband_cell_length = -1.0e-3\n", "mesh.band_cell_length"),
     ("[mesh]\nnotch_size = 1.0\n", "mesh.notch_size"),
     ("[model]\nband_start = \"tip\"\n", "model.band_start"),
+    ("[mesh]\nfile = \"script.geo\"\n", "mesh.file"),  # a script: refused, never run
+    ("[geometry]\nthickness = 1e308\n", "geometry.thickness"),  # overflowed to inf
+    ("[loading]\nsigma_xx = nan\n", "loading.sigma_xx"),
+    ("[parameters.matrix]\nE = " + "9" * 401 + "\n", "matrix.E"),
 ]
 
 
@@ -187,6 +191,8 @@ def test_bad_input_exits_2_with_one_line(tmp_path, text, key):
     scene = tmp_path / "bad.toml"
     scene.write_text(text)
     (tmp_path / "corrupt.msh").write_bytes(b"$MeshFormat\n4.1 0 8\ngarbage\x00\x01\n")
+    marker = tmp_path / "ran"
+    (tmp_path / "script.geo").write_text(f'System "touch {marker}";\n')
     out = tmp_path / "out"
     r = subprocess.run(CLI + ["run", str(scene), "--out", str(out), "--quiet"],
                        capture_output=True, text=True, timeout=300)
@@ -194,7 +200,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, text, key):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr
     assert key in lines[0] and str(scene) in lines[0]
-    assert not (out / "summary.json").exists()
+    assert not (out / "summary.json").exists() and not marker.exists()
 
 
 @pytest.mark.serial
@@ -380,7 +386,15 @@ def test_restart_reproduces_the_uninterrupted_curve(tmp_path):
     r = subprocess.run(base + ["--restart", str(tmp_path / "a"), "--set",
                                "geometry.thickness=2e-3"], capture_output=True, text=True)
     assert r.returncode == 2 and "geometry" in r.stderr and len(r.stderr.splitlines()) == 1
-    # nor another partition with arrays of the same sizes (here: the cells in reverse order)
+    # a complete run restarts to nothing, and stays as it was
+    before = {f: f.read_bytes() for f in (tmp_path / "a").rglob("*") if f.is_file()}
+    r = subprocess.run(base + ["--restart", str(tmp_path / "a")], capture_output=True, text=True)
+    assert r.returncode == 0 and "nothing to restart" in r.stderr
+    assert {f: f.read_bytes() for f in (tmp_path / "a").rglob("*") if f.is_file()} == before
+    # nor another partition with arrays of the same sizes (here: the cells in reverse
+    # order), in a run that is not complete
+    summary = tmp_path / "a" / "summary.json"
+    summary.write_text(json.dumps({**json.loads(summary.read_text()), "completed": False}))
     ck = tmp_path / "a" / "checkpoint" / "rank0.npz"
     data = dict(np.load(ck))
     data["midpoints"] = data["midpoints"][::-1]

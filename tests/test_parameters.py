@@ -68,4 +68,4 @@ def test_readme_scene_reference_is_current():
     table = reference_markdown()
     assert table in text
     assert table.count("\n") == 1 + sum(len(t) for t in DEFAULTS.values())
-    assert all(row.split("|")[3].strip() for row in table.splitlines()[2:])  # every key noted
+    assert all(row.split("|")[5].strip() for row in table.splitlines()[2:])  # every key noted

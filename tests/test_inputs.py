@@ -1,0 +1,330 @@
+"""Bad input gets one line naming the key and the file, exit 2, and nothing in --out is
+touched; a scene or mesh file is data; a signal stops a sweep; results stay safe.
+
+Each class of the input checks has a test; the cases run the command in this process
+(``cli.main``), which is what ``fenics-triad`` runs.
+"""
+
+import fcntl
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from mpi4py import MPI
+
+import numpy as np
+import pytest
+
+from fenics_triad import cli
+from fenics_triad.errors import InputError
+from fenics_triad.output import non_finite, strict_json
+from fenics_triad.scene import DEFAULTS, SCHEMA, load_scene, validate_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = ROOT / "demos" / "gap_test_quick.toml"
+ELASTIC = ROOT / "demos" / "elastic.toml"
+CLI = [sys.executable, "-m", "fenics_triad.cli"]
+
+GEO = """System "touch {marker}";
+Point(1) = {{0, 0, 0}}; Point(2) = {{1, 0, 0}}; Point(3) = {{0, 1, 0}};
+Line(1) = {{1, 2}}; Line(2) = {{2, 3}}; Line(3) = {{3, 1}};
+Curve Loop(1) = {{1, 2, 3}}; Plane Surface(1) = {{1}};
+"""
+
+
+def _main(capsys, *argv):
+    """Exit status and stderr lines of the command, run in this process."""
+    status = cli.main([str(a) for a in argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    return status, err
+
+
+def _snapshot(d: Path) -> dict:
+    return {p.relative_to(d): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+def _refused(capsys, tmp_path, argv, key, source):
+    out = tmp_path / "out"
+    status, err = _main(capsys, *argv, "--out", out, "--quiet")
+    assert status == 2, err
+    assert len(err) == 1 and key in err[0] and str(source) in err[0], err
+    assert not out.exists()
+    return err[0]
+
+
+def _gmsh_mesh(path: Path, groups: bool) -> None:
+    """A small square mesh written by gmsh, with or without physical groups."""
+    import gmsh
+
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.model.occ.addRectangle(-0.025, -0.025, 0, 0.05, 0.05)
+    gmsh.model.occ.synchronize()
+    if groups:
+        gmsh.model.addPhysicalGroup(2, [1], 1)
+    gmsh.model.mesh.generate(2)
+    gmsh.write(str(path))
+    gmsh.finalize()
+
+
+# -- files: a scene is data, a mesh is data ---------------------------------------------
+
+@pytest.mark.serial
+def test_a_geo_script_as_mesh_is_refused_and_not_run(tmp_path, capsys):
+    marker = tmp_path / "ran"
+    for name in ("m.geo", "M.GEO", "script.msh", "SCRIPT.MSH"):  # by extension and content
+        (tmp_path / name).write_text(GEO.format(marker=marker))
+        scene = tmp_path / "s.toml"
+        scene.write_text(f'[mesh]\nfile = "{name}"\n')
+        line = _refused(capsys, tmp_path, ["run", scene], "mesh.file", scene)
+        assert ".msh" in line or "$MeshFormat" in line
+    assert not marker.exists()
+
+
+@pytest.mark.serial
+def test_gmsh_runs_no_option_script_beside_a_mesh(tmp_path):
+    """gmsh merges <file>.opt (a script) after opening a file; the mesh is read from a
+    private copy, so the .opt beside it is never seen."""
+    from fenics_triad.mesh import gap_test_mesh
+
+    marker = tmp_path / "ran"
+    scene = load_scene(QUICK)
+    mesh = tmp_path / "user.msh"
+    import gmsh
+
+    from fenics_triad.mesh import build_gap_test_model
+
+    gmsh.initialize()
+    g, m = scene["geometry"], scene["mesh"]
+    build_gap_test_model(g["width"], g["height"], g["notch_length"], g["notch_width"],
+                         m["far_size"], m["band_size"], m["band_height"])
+    gmsh.write(str(mesh))
+    gmsh.finalize()
+    Path(str(mesh) + ".opt").write_text(f'System "touch {marker}";\n')
+    scene["mesh"]["file"] = str(mesh)
+    msh, facets = gap_test_mesh(scene, MPI.COMM_SELF)
+    assert msh.topology.index_map(2).size_global > 100 and facets.find(2).size > 0
+    assert not marker.exists()
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("groups", [False, True])
+def test_a_mesh_without_the_physical_groups_is_refused(tmp_path, capsys, groups):
+    _gmsh_mesh(tmp_path / "plain.msh", groups)
+    scene = tmp_path / "s.toml"
+    scene.write_text('[mesh]\nfile = "plain.msh"\n')
+    line = _refused(capsys, tmp_path, ["run", scene], "mesh.file", scene)
+    assert "missing physical groups" in line and "TOP" in line
+    assert ("2D physical group" in line) != groups
+
+
+@pytest.mark.serial
+def test_files_must_be_regular_utf8_and_small(tmp_path, capsys):
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    assert "not a regular file" in _refused(capsys, tmp_path, ["run", fifo], "scene", fifo)
+    assert "not a regular file" in _refused(capsys, tmp_path, ["run", "/dev/zero"], "scene",
+                                            "/dev/zero")
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(bytes(range(256)) * 8)
+    scene = tmp_path / "s.toml"
+    for target, why in ((binary, "not UTF-8"), ("/dev/zero", "not a regular file")):
+        scene.write_text(f'[model]\nparameters = "{target}"\n')
+        assert why in _refused(capsys, tmp_path, ["run", scene], "parameters", target)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * (1 << 20) + "\n")
+    assert "larger than" in _refused(capsys, tmp_path, ["run", big], "scene", big)
+
+
+# -- numbers: one table of keys --------------------------------------------------------
+
+NUMBERS = [
+    ("loading.sigma_xx=nan", "loading.sigma_xx", "finite"),
+    ("loading.sigma_xx=inf", "loading.sigma_xx", "finite"),
+    ("geometry.width=1e308", "geometry.width", "(0, 10]"),
+    ("geometry.thickness=1e308", "geometry.thickness", "(0, 1]"),
+    ("geometry.width=" + "9" * 401, "geometry.width", "too large"),
+    ("solver.max_iterations=-3", "solver.max_iterations", "[1, "),
+    ("solver.max_iterations=0", "solver.max_iterations", "[1, "),
+    ("solver.max_steps=" + "9" * 401, "solver.max_steps", "401 digits"),
+    ("solver.stop_force_fraction=nan", "solver.stop_force_fraction", "finite"),
+    ("solver.damage_cap=1.0", "solver.damage_cap", "(0, 1)"),
+    ("model.h_ref=-1", "model.h_ref", "[0, 1]"),
+    ("model.h_ref=nan", "model.h_ref", "finite"),
+    ("model.dimension=3", "model.dimension", "2D"),
+    ("model.quadrature_degree=true", "model.quadrature_degree", "integer"),
+    ("geometry.width=1979-05-27", "geometry.width", "number"),
+    ("geometry.width=[1, 2]", "geometry.width", "number"),
+    ("model.strain={a = 1}", "model.strain", "string"),
+    ("geometry.width=1e3", "geometry.width", "(0, 10]"),
+    ("mesh.band_size=1e-5", "mesh.max_cells", "cells"),
+]
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("assignment, key, why", NUMBERS)
+def test_every_key_is_checked_against_its_range(tmp_path, capsys, assignment, key, why):
+    line = _refused(capsys, tmp_path, ["run", QUICK, "--set", assignment], key, QUICK)
+    assert why in line
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("text, key", [
+    ("E = " + "9" * 401, "parameters.matrix.E"),
+    ("E = nan", "parameters.matrix.E"),
+    ("E = 1e300", "parameters.matrix.E"),
+    ("nu = 0.5", "parameters.matrix.nu"),
+    ('E = "1.5 MPa"', "parameters.matrix.E"),
+])
+def test_parameters_are_finite_numbers_in_range(tmp_path, capsys, text, key):
+    scene = tmp_path / "s.toml"
+    scene.write_text(f"[parameters.matrix]\n{text}\n")
+    _refused(capsys, tmp_path, ["run", scene], key, scene)
+
+
+def test_the_schema_covers_every_key():
+    """Every key has a type and either choices or a range that its default meets."""
+    for section, table in SCHEMA.items():
+        for key, k in table.items():
+            assert k.check(f"{section}.{key}", k.default, "x") == k.default
+            if isinstance(k.default, int | float) and not isinstance(k.default, bool):
+                assert k.choices or k.low is not None, f"{section}.{key} has no range"
+    assert validate_scene({}) == {**DEFAULTS}
+
+
+# -- the output directory --------------------------------------------------------------
+
+@pytest.mark.serial
+def test_a_refused_run_leaves_an_earlier_result_as_it_was(tmp_path, capsys):
+    keep = tmp_path / "keep"
+    (keep / "checkpoint").mkdir(parents=True)
+    for name in ("curve.csv", "summary.json", "fields.h5", "checkpoint/rank0.npz"):
+        (keep / name).write_text(name)
+    before = _snapshot(keep)
+    _gmsh_mesh(tmp_path / "plain.msh", False)
+    bad_mesh = tmp_path / "s.toml"
+    bad_mesh.write_text('[mesh]\nfile = "plain.msh"\n')
+    for argv in (["run", QUICK, "--set", "model.dimension=3", "--out", keep],
+                 ["run", bad_mesh, "--out", keep],  # refused after the scene, at the mesh
+                 ["run", QUICK, "--restart", keep]):  # no checkpoint's scene
+        status, err = _main(capsys, *argv)
+        assert status == 2 and len(err) == 1, err
+        assert _snapshot(keep) == before
+
+
+@pytest.mark.serial
+def test_a_second_run_into_the_same_directory_is_refused(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import fcntl, sys, time\n"
+        f"fh = open({str(out / '.lock')!r}, 'a')\n"
+        "fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)\n"
+        "print('locked', flush=True)\n"
+        "time.sleep(60)\n")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        status, err = _main(capsys, "run", ELASTIC, "--out", out, "--quiet")
+        assert status == 2 and len(err) == 1 and "another fenics-triad run" in err[0]
+        assert [p.name for p in out.iterdir()] == [".lock"]
+    finally:
+        holder.kill()
+        holder.wait()
+    # the lock goes with its process: the directory is free again
+    with open(out / ".lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+@pytest.mark.serial
+def test_restart_of_a_complete_run_changes_nothing_and_a_damaged_checkpoint_is_refused(
+        tmp_path, capsys):
+    out = tmp_path / "el"
+    status, _ = _main(capsys, "run", ELASTIC, "--out", out, "--quiet")
+    assert status == 0 and json.loads((out / "summary.json").read_text())["completed"]
+    before = _snapshot(out)
+    status, err = _main(capsys, "run", ELASTIC, "--restart", out)
+    assert status == 0 and any("nothing to restart" in e for e in err)
+    assert _snapshot(out) == before
+    # the same run, stopped, with its checkpoint cut in half
+    summary = json.loads((out / "summary.json").read_text())
+    (out / "summary.json").write_text(json.dumps({**summary, "completed": False}))
+    npz = out / "checkpoint" / "rank0.npz"
+    npz.write_bytes(npz.read_bytes()[: npz.stat().st_size // 2])
+    before = _snapshot(out)
+    status, err = _main(capsys, "run", ELASTIC, "--restart", out)
+    assert status == 2 and len(err) == 1 and "damaged checkpoint" in err[0]
+    assert str(npz) in err[0] and _snapshot(out) == before
+
+
+# -- results ----------------------------------------------------------------------------
+
+def test_summary_json_is_strict_and_non_finite_figures_are_found():
+    data = {"P_max_N": math.inf, "W_J": np.float64("nan"), "n": 3, "split": {"a": -math.inf},
+            "rows": [1.0, math.nan], "ok": 1.5}
+    assert non_finite(data) == "P_max_N, W_J, split.a"
+    text = strict_json(data)
+    parsed = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-JSON token {c}"))
+    assert parsed == {"P_max_N": None, "W_J": None, "n": 3, "split": {"a": None},
+                      "rows": [1.0, None], "ok": 1.5}
+
+
+@pytest.mark.serial
+def test_sweep_arguments_are_checked_before_any_case(tmp_path, capsys):
+    for value in (",", "", "0,nan", "0,abc"):
+        status, err = _main(capsys, "sweep", QUICK, "--sigma-xx", value, "--out",
+                            tmp_path / "sw", "--no-plots", "--quiet")
+        assert status == 2 and len(err) == 1 and "--sigma-xx" in err[0]
+    status, err = _main(capsys, "sweep", QUICK, "--sigma-xx", "0,1e9", "--out",
+                        tmp_path / "sw", "--no-plots", "--quiet")
+    assert status == 2 and "loading.sigma_xx" in err[0]
+    assert not (tmp_path / "sw").exists()
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_whole_sweep(tmp_path, signum):
+    out = tmp_path / "sw"
+    p = subprocess.Popen(CLI + ["sweep", str(QUICK), "--sigma-xx", "0,384e3", "--out", str(out),
+                                "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    curve = out / "sigma_xx_0" / "curve.csv"
+    t0 = time.time()
+    while not (curve.is_file() and len(curve.read_text().splitlines()) > 10):
+        assert p.poll() is None and time.time() - t0 < 300, p.stderr.read() if p.stderr else ""
+        time.sleep(0.2)
+    p.send_signal(signum)
+    _, stderr = p.communicate(timeout=120)
+    assert p.returncode == 3, stderr
+    assert "Traceback" not in stderr and "interrupted" in stderr and "not run" in stderr
+    assert not (out / "sigma_xx_384000").exists()
+    summary = json.loads((out / "sigma_xx_0" / "summary.json").read_text())
+    rows = curve.read_text().splitlines()
+    assert summary["completed"] is False and summary["n_steps"] == len(rows) - 1
+    assert (out / "sweep.csv").read_text().splitlines()[1].split(",")[4] == "False"
+
+
+def test_help_lists_the_exit_statuses_and_version(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    text = capsys.readouterr().out
+    assert all(f"  {code}  " in text for code in (0, 2, 3))
+    with pytest.raises(SystemExit):
+        cli.main(["--version"])
+    assert capsys.readouterr().out.startswith("fenics-triad ")
+
+
+def test_set_reaches_tables_in_tables():
+    from fenics_triad.scene import apply_override
+
+    data = {"geometry": {"width": 0.05}}
+    apply_override(data, "parameters.matrix.E=2e6")
+    apply_override(data, "loading.sigma_xx=384e3")
+    assert data == {"geometry": {"width": 0.05}, "parameters": {"matrix": {"E": 2e6}},
+                    "loading": {"sigma_xx": 384e3}}
+    with pytest.raises(InputError, match="geometry.width: is not a table"):
+        apply_override(data, "geometry.width.x=1")
