@@ -1,4 +1,4 @@
-"""The ``fenics-triad`` command: run, sweep, plot and point.
+"""The fenics-triad command: run, sweep, plot and point.
 
 Exit status: 0 complete, 2 bad input (one line on stderr, no traceback), 3 the solver
 could not go on (everything converged so far is on disk).

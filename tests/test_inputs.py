@@ -328,3 +328,15 @@ def test_set_reaches_tables_in_tables():
                     "loading": {"sigma_xx": 384e3}}
     with pytest.raises(InputError, match="geometry.width: is not a table"):
         apply_override(data, "geometry.width.x=1")
+
+
+def test_every_option_has_help_and_no_markup(capsys):
+    import argparse
+
+    parser = cli._parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest}: no help"
+        assert "``" not in p.format_help() and "exit status" in p.format_help()
+    assert "``" not in parser.format_help()
