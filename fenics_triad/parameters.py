@@ -271,8 +271,9 @@ def _build(cls, section: str, values: Mapping[str, Any]):
         if key not in names:
             raise InputError(f"{section}.{key}", f"unknown key; expected one of {sorted(names)}")
         if isinstance(v, bool) or not isinstance(v, int | float):
-            shown = repr(v) if len(repr(v)) <= 40 else repr(v)[:37] + "..."
-            raise InputError(f"{section}.{key}", f"expected a number, got {shown}")
+            from .scene import describe
+
+            raise InputError(f"{section}.{key}", f"expected a number, got {describe(v)}")
         try:
             x = float(v)
         except OverflowError:

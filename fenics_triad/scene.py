@@ -59,8 +59,8 @@ class Key:
         else:
             ok = isinstance(value, str)
         if not ok:
-            shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
-            raise InputError(name, f"expected {_TYPE_NAMES[type(d)]}, got {shown}", source)
+            raise InputError(name, f"expected {_TYPE_NAMES[type(d)]}, got {describe(value)}",
+                             source)
         if isinstance(d, float):
             try:
                 value = float(value)
@@ -84,6 +84,19 @@ class Key:
 
 
 _TYPE_NAMES = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
+
+
+def describe(value) -> str:
+    """A TOML value for a message: its kind where it is a table, array, date or time,
+    else its repr (cut at 40 characters)."""
+    import datetime as dt
+
+    for kind, name in ((dict, "a table"), (list, "an array"), (dt.datetime, "a date-time"),
+                       (dt.date, "a date"), (dt.time, "a time")):
+        if isinstance(value, kind):
+            return name
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _len(default, meaning, low=0.0, high=10.0, low_open=True):  # a length in m
