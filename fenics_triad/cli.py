@@ -22,44 +22,23 @@ __all__ = ["main"]
 log = logging.getLogger("fenics_triad")
 
 
-def _progress(comm, quiet):
-    """One line per converged step on rank 0, when stdout is a terminal and not --quiet.
-
-    ETA: after the peak, from the rate at which the force fell over the last 10 steps
-    towards separation (1% of P_max); before it, unknown ("-").
-    """
-    if quiet or comm.rank != 0 or not sys.stdout.isatty():
-        return None
-    recent, peak = [], [0.0]
-
-    def eta(row):
-        P, t = row["force_N"], row["wall_s"]
-        peak[0] = max(peak[0], P)
-        recent.append((t, P))
-        del recent[:-10]
-        if P > 0.9 * peak[0] or len(recent) < 10:
-            return "-"
-        rate = (recent[0][1] - P) / max(t - recent[0][0], 1e-9)  # N/s
-        return f"~{(P - 0.01 * peak[0]) / rate:.0f} s" if rate > 0 else "?"
-
-    def show(row):
-        print(f"step {row['step']:4d} {row['phase']:7s} grip {row['displacement_m'] * 1e3:8.4f} mm"
-              f"  P {row['force_N']:8.3f} N  opening {row['crack_opening_m'] * 1e3:7.4f} mm"
-              f"  it {row['newton_iterations']:2d}  cuts {row['cuts']}"
-              f"  omega_m {row['max_omega_matrix']:.2f} omega_y {row['max_omega_yarn']:.2f}"
-              f"  {row['wall_s']:6.1f} s  ETA {eta(row)}", flush=True)
-    return show
-
-
-def _run_case(scene_path, out, overrides, quiet, restart=False):
+def _run_case(scene_path, out, overrides, a, restart=False, label=""):
     from mpi4py import MPI
 
     from .gaptest import run_scene
+    from .progress import Progress
     from .scene import load_scene
 
     comm = MPI.COMM_WORLD
+    quiet = a.quiet
     scene = load_scene(scene_path, overrides)
-    summary = run_scene(scene, out, comm, _progress(comm, quiet), restart=restart)
+    progress = Progress(comm, "none" if quiet else a.progress, a.progress_interval,
+                        label=label, ramp_steps=scene["loading"]["ramp_steps"]
+                        if scene["loading"]["sigma_xx"] else 0)
+    try:
+        summary = run_scene(scene, out, comm, progress, restart=restart)
+    finally:
+        progress.close()
     if comm.rank == 0 and not quiet:
         print(f"{out}: P_max {summary['P_max_N']:.3f} N, G_f {summary['G_f_J_m2']:.3f} J/m^2, "
               f"{summary['n_steps']} steps, {summary['n_newton']} iterations, "
@@ -75,7 +54,7 @@ def cmd_run(a) -> int:
                          "DIR alone", a.out)
     if not (a.out or a.restart):
         raise InputError("--out", "an output directory is required", a.scene)
-    s = _run_case(a.scene, a.restart or a.out, a.set or [], a.quiet, restart=bool(a.restart))
+    s = _run_case(a.scene, a.restart or a.out, a.set or [], a, restart=bool(a.restart))
     if not s["completed"]:
         raise SolverStopped(s["stop_reason"])
     return 0
@@ -103,9 +82,10 @@ def cmd_sweep(a) -> int:
         if k and not a.quiet and MPI.COMM_WORLD.rank == 0:
             left = (time.perf_counter() - t0) / k * (len(values) - k)
             print(f"sweep: case {k + 1}/{len(values)} (sigma_xx = {v:g} Pa), "
-                  f"ETA {left:.0f} s from the mean case so far", flush=True)
+                  f"ETA {left:.0f} s from the mean case so far", file=sys.stderr, flush=True)
         case = out / f"sigma_xx_{v:g}"
-        s = _run_case(a.scene, case, [*(a.set or []), f"loading.sigma_xx={v!r}"], a.quiet)
+        s = _run_case(a.scene, case, [*(a.set or []), f"loading.sigma_xx={v!r}"], a,
+                      label=f"case {k + 1}/{len(values)}")
         rows.append(s)
         if not s["completed"]:
             stopped.append(f"{v:g} Pa: {s['stop_reason']}")
@@ -114,6 +94,10 @@ def cmd_sweep(a) -> int:
             if left:
                 stopped.append(f"not run: {', '.join(left)} Pa")
             break
+    if MPI.COMM_WORLD.rank == 0 and not a.quiet:
+        done = sum(bool(s["completed"]) for s in rows)
+        print(f"sweep: {done} of {len(values)} cases complete, "
+              f"{time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     if MPI.COMM_WORLD.rank == 0:
         keys = ["sigma_xx_Pa", "P_d_N", "P_max_N", "G_f_J_m2", "completed", "n_steps",
                 "n_newton", "wall_s"]
@@ -159,6 +143,14 @@ EXIT_STATUS = """exit status:
      disk (a sweep stops at its running case)"""
 
 
+def _progress_options(p) -> None:
+    p.add_argument("--progress", choices=("auto", "bar", "log", "none"), default="auto",
+                   help="progress on stderr: a live bar (a terminal), a line every few "
+                   "seconds (log), or none; auto: bar on a terminal, else log")
+    p.add_argument("--progress-interval", type=float, default=5.0, metavar="S",
+                   help="seconds between progress lines in log mode (default 5)")
+
+
 def _parser():
     from . import __version__
 
@@ -181,6 +173,7 @@ def _parser():
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scene key, e.g. loading.sigma_xx=384e3 (repeatable)")
     r.add_argument("--quiet", action="store_true", help="no progress and no summary line")
+    _progress_options(r)
     r.set_defaults(func=cmd_run)
     s = command("sweep", "run a scene for several sigma_xx")
     s.add_argument("scene", help="scene file (TOML)")
@@ -191,6 +184,7 @@ def _parser():
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scene key in every case (repeatable)")
     s.add_argument("--quiet", action="store_true", help="no progress and no summary lines")
+    _progress_options(s)
     s.add_argument("--no-plots", action="store_true", help="skip the PNG/PDF plots")
     s.add_argument("--experiment", default=None, metavar="CSV",
                    help="measured curve CSV (displacement_m, force_N[, force_min_N, "

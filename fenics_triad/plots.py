@@ -15,7 +15,25 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["plot_directory", "read_case"]
+__all__ = ["machine_curve", "plot_directory", "read_case"]
+
+
+def machine_curve(u: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The force-displacement curve a displacement-controlled machine records of the
+    computed path (u, P): the grip never travels back, so where the path snaps back the
+    record drops at the largest travel so far to the force with which the path passes it
+    again. Its area is eq. (1)'s W, as the run books it (W_J)."""
+    mu, mP = [u[0]], [P[0]]
+    top = u[0]
+    for k in range(1, len(u)):
+        if u[k] > top:
+            if u[k - 1] < top:  # back from a snap-back: the drop at the largest travel
+                mu.append(top)
+                mP.append(P[k])
+            mu.append(u[k])
+            mP.append(P[k])
+            top = u[k]
+    return np.array(mu), np.array(mP)
 
 
 def read_case(case: Path) -> dict:
@@ -26,10 +44,14 @@ def read_case(case: Path) -> dict:
             rows = list(csv.DictReader(fh))
     except (OSError, ValueError) as e:
         raise InputError("results", f"cannot read a case ({e})", str(case)) from None
-    rows = [r for r in rows if r["phase"] != "ramp"] or rows
+    # the opening starts where the sigma_xx ramp ended (grips held), else unloaded
+    ramp = [r for r in rows if r["phase"] == "ramp"]
+    u0, P0 = (float(ramp[-1]["displacement_m"]), float(ramp[-1]["force_N"])) if ramp \
+        else (0.0, 0.0)
+    rows = [r for r in rows if r["phase"] != "ramp"]
     return dict(summary=summary,
-                u=np.array([float(r["displacement_m"]) for r in rows]),
-                P=np.array([float(r["force_N"]) for r in rows]))
+                u=np.array([u0] + [float(r["displacement_m"]) for r in rows]),
+                P=np.array([P0] + [float(r["force_N"]) for r in rows]))
 
 
 def _experiment(path: Path):
@@ -80,17 +102,25 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
     data = [read_case(c) for c in cases]
     written = []
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for k in data:
         s = k["summary"]
-        label = f"sigma_xx = {s['sigma_xx_Pa'] / 1e3:g} kPa" + \
-            ("" if s["completed"] else " (stopped)")
-        (line,) = ax.plot(k["u"] * 1e3, k["P"], label=label)
+        done = s["completed"] is True
+        label = f"sigma_xx = {s['sigma_xx_Pa'] / 1e3:g} kPa" + ("" if done else " (stopped)")
+        mu, mP = machine_curve(k["u"], k["P"])
+        (line,) = ax.plot(mu * 1e3, mP, "-" if done else "--", lw=1.6, label=label)
+        c = line.get_color()
+        ax.plot(k["u"] * 1e3, k["P"], "-", lw=0.6, alpha=0.6, color=c)  # the computed path
         i = int(np.argmax(k["P"]))
-        ax.plot(k["u"][i] * 1e3, k["P"][i], "o", color=line.get_color())
+        ax.plot(k["u"][i] * 1e3, k["P"][i], "o", ms=5, color=c, zorder=3)
         if s.get("P_d_N") is not None:
             j = int(np.argmin(np.abs(k["P"] - s["P_d_N"])))
-            ax.plot(k["u"][j] * 1e3, k["P"][j], "s", mfc="none", color=line.get_color())
+            ax.plot(k["u"][j] * 1e3, k["P"][j], "s", ms=10, mfc="none", mew=1.2, color=c,
+                    zorder=3)
+    # legend entries for the marks and the thin line, once
+    ax.plot([], [], "o", ms=5, color="0.3", label="P_max")
+    ax.plot([], [], "s", ms=10, mfc="none", color="0.3", label="P_d")
+    ax.plot([], [], "-", lw=0.6, color="0.3", label="computed path (snap-backs)")
     if experiment is not None:
         u, P, lo, hi = _experiment(Path(experiment))
         ax.plot(u * 1e3, P, "k--", label="experiment (mean)")
@@ -98,7 +128,7 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
             ax.fill_between(u * 1e3, lo, hi, color="0.8", label="experiment (range)")
     ax.set_xlabel("grip displacement [mm]")
     ax.set_ylabel("force [N]")
-    ax.set_title("Gap test: o P_max, [] P_d")
+    ax.set_title("Gap test: force against grip displacement (machine record)")
     ax.legend(fontsize=8)
     written += _save(fig, d / "force_displacement")
 

@@ -340,3 +340,34 @@ def test_every_option_has_help_and_no_markup(capsys):
             assert action.help, f"{name} {action.option_strings or action.dest}: no help"
         assert "``" not in p.format_help() and "exit status" in p.format_help()
     assert "``" not in parser.format_help()
+
+
+@pytest.mark.serial
+def test_progress_goes_to_stderr_wherever_it_goes(tmp_path):
+    """Output to files (no terminal): progress lines on stderr, the summary on stdout;
+    --progress none prints no progress."""
+    for mode, lines in (("log", True), ("none", False)):
+        out, so, se = tmp_path / mode, tmp_path / f"{mode}.out", tmp_path / f"{mode}.err"
+        with open(so, "w") as fo, open(se, "w") as fe:
+            r = subprocess.run(CLI + ["run", str(ELASTIC), "--out", str(out), "--progress",
+                                      mode, "--progress-interval", "0"], stdout=fo, stderr=fe)
+        assert r.returncode == 0
+        steps = json.loads((out / "summary.json").read_text())["n_steps"]
+        progress = [ln for ln in se.read_text().splitlines() if ln.startswith("step ")]
+        assert len(progress) == (steps if lines else 0)
+        assert all(" N (max " in ln and "grip" in ln for ln in progress)
+        assert "complete" in so.read_text().splitlines()[-1]
+
+
+def test_docker_builds_from_the_set_up_of_a_bare_machine():
+    """The image installs scripts/debian-packages.txt and runs scripts/setup.sh, the same
+    as a bare machine, and the host's .venv and results stay out of its context."""
+    dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
+    setup = (ROOT / "scripts" / "setup.sh").read_text()
+    assert "scripts/debian-packages.txt" in dockerfile and "bash scripts/setup.sh" in dockerfile
+    assert "scripts/debian-packages.txt" in setup
+    ignored = {ln.strip() for ln in (ROOT / ".dockerignore").read_text().splitlines()
+               if ln.strip() and not ln.startswith("#")}
+    assert {".venv/", "results/"} <= ignored
+    packages = (ROOT / "scripts" / "debian-packages.txt").read_text().split()
+    assert "python3-dolfinx" in packages and "openmpi-bin" in packages

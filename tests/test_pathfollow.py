@@ -304,6 +304,14 @@ def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     growing = force > 0.2 * s["P_max_N"]
     assert np.abs(left - right)[growing].max() <= 2 * band + 1e-12
     assert right[-1] == left[-1]  # both cracks through
+    # what the machine records: the grip never travels back, and its area is W (to the
+    # 10 digits of curve.csv)
+    from fenics_triad.plots import machine_curve, read_case
+
+    case = read_case(tmp_path / "q")
+    mu, mP = machine_curve(case["u"], case["P"])
+    assert np.diff(mu).min() >= 0 and len(mu) < len(case["u"])
+    assert np.sum(0.5 * (mP[1:] + mP[:-1]) * np.diff(mu)) == pytest.approx(s["W_J"], rel=1e-6)
 
 
 @pytest.mark.serial
