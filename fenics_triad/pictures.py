@@ -1,4 +1,6 @@
-"""Field pictures of a case, as the paper's Fig. 6 / 7 (pyvista, off-screen PNG).
+"""Field pictures of a case, as the paper's Fig. 6 / 7 (PNG).
+
+2D cases (triangles) are drawn with matplotlib, other cells with pyvista (off-screen).
 
 For each stage in summary.json (first matrix damage, first yarn rupture, P_max, end) one
 picture of the deformed specimen with four panels: Cauchy sigma_xx and sigma_yy, matrix
@@ -23,8 +25,9 @@ PANELS = (("sigma_xx_Pa", "Cauchy sigma_xx [Pa]"), ("sigma_yy_Pa", "Cauchy sigma
 
 
 def available() -> bool:
+    """Pictures need h5py (and pyvista for cells other than triangles)."""
     try:
-        import pyvista  # noqa: F401
+        import h5py  # noqa: F401
     except ImportError:
         return False
     return True
@@ -56,12 +59,67 @@ def _datasets(case: Path) -> dict:
     return out
 
 
-def render_case(case, scale: float = 1.0) -> list[Path]:
-    """Write pictures/<stage>.png for each stage that has fields; return the paths."""
+def _stages(summary: dict, sets: dict):
+    """(label, file name, time) of each stage in the summary that has fields."""
+    for key, label, fname in STAGES:
+        step = summary.get(key)
+        if step is not None and float(step) in sets.get("displacement_m", {}):
+            yield label, fname, float(step)
+
+
+def render_triangles(case, scale: float = 1.0) -> list[Path]:
+    """Pictures of a 2D case with matplotlib: the deformed specimen in mm (axes with
+    units), a colour bar beside each panel, one title per figure naming the stage, the
+    step and sigma_xx."""
     import h5py
-    import pyvista as pv
+    import matplotlib as mpl
+
+    mpl.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.tri import Triangulation
 
     case = Path(case)
+    summary = json.loads((case / "summary.json").read_text())
+    sets = _datasets(case)
+    (case / "pictures").mkdir(exist_ok=True)
+    written = []
+    with h5py.File(case / "fields.h5", "r") as h5:
+        cells = np.asarray(h5["/Mesh/mesh/topology"], dtype=np.int64)
+        x = np.asarray(h5["/Mesh/mesh/geometry"])[:, :2]
+        for label, fname, t in _stages(summary, sets):
+            u = np.asarray(h5[sets["displacement_m"][t]])[:, :2]
+            y = (x + scale * u) * 1e3  # mm
+            tri = Triangulation(y[:, 0], y[:, 1], cells)
+            fig, axes = plt.subplots(2, 2, figsize=(10, 8.5), constrained_layout=True)
+            for ax, (name, title) in zip(axes.ravel(), PANELS):
+                values = np.asarray(h5[sets[name][t]]).ravel()
+                pc = ax.tripcolor(tri, facecolors=values, cmap="viridis")
+                ax.set_aspect("equal")
+                ax.set_title(title, fontsize=10)
+                ax.set_xlabel("x [mm]")
+                ax.set_ylabel("y [mm]")
+                fig.colorbar(pc, ax=ax, shrink=0.9, format="%.3g")
+            fig.suptitle(f"{label}: step {int(t)}, sigma_xx = "
+                         f"{summary['sigma_xx_Pa'] / 1e3:g} kPa (deformed, scale {scale:g})")
+            path = case / "pictures" / f"{fname}.png"
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            written.append(path)
+    return written
+
+
+def render_case(case, scale: float = 1.0) -> list[Path]:
+    """Write pictures/<stage>.png for each stage that has fields; return the paths.
+
+    Triangles (the 2D gap test) are drawn with matplotlib; other cells with pyvista."""
+    import h5py
+
+    case = Path(case)
+    with h5py.File(case / "fields.h5", "r") as h5:
+        if h5["/Mesh/mesh/topology"].shape[1] == 3:
+            return render_triangles(case, scale)
+    import pyvista as pv
+
     summary = json.loads((case / "summary.json").read_text())
     sets = _datasets(case)
     (case / "pictures").mkdir(exist_ok=True)
@@ -72,11 +130,7 @@ def render_case(case, scale: float = 1.0) -> list[Path]:
         pts = np.c_[x[:, :2], np.zeros(len(x))] if x.shape[1] == 2 else x
         conn = np.c_[np.full(len(cells), cells.shape[1]), cells].ravel()
         kind = pv.CellType.TRIANGLE if cells.shape[1] == 3 else pv.CellType.TETRA
-        for key, label, fname in STAGES:
-            step = summary.get(key)
-            if step is None or float(step) not in sets.get("displacement_m", {}):
-                continue
-            t = float(step)
+        for label, fname, t in _stages(summary, sets):
             u = np.asarray(h5[sets["displacement_m"][t]])
             u3 = np.c_[u[:, :2], np.zeros(len(u))] if u.shape[1] == 2 else u[:, :3]
             grid = pv.UnstructuredGrid(conn, np.full(len(cells), kind), pts + scale * u3)

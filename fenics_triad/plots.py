@@ -157,5 +157,5 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
                 if (c / "fields.h5").is_file():
                     written += pics.render_in_subprocess(c)
         else:
-            print("plot: pyvista is not installed: field pictures skipped")
+            print("plot: h5py is not installed: field pictures skipped")
     return written

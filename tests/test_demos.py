@@ -7,7 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from fenics_triad.pictures import available as pictures_available
@@ -61,7 +60,7 @@ def test_sweep_leaves_plots_beside_the_results(tmp_path):
 
 @pytest.mark.serial
 def test_field_pictures_render_headless(tmp_path):
-    pytest.importorskip("pyvista", reason="pyvista not installed (no PyPI): pictures skipped")
+    pytest.importorskip("h5py", reason="h5py not installed: pictures skipped")
     from fenics_triad.gaptest import run_scene
     from fenics_triad.pictures import render_in_subprocess
     from fenics_triad.scene import load_scene
@@ -76,11 +75,11 @@ def test_field_pictures_render_headless(tmp_path):
     names = sorted(f.name for f in files)
     assert names == sorted(["first_matrix_damage.png", "first_yarn_rupture.png", "P_max.png",
                             "end.png"])
-    from PIL import Image
+    import matplotlib.image as mpimg
 
     for f in files:
-        img = np.asarray(Image.open(f).convert("L"), dtype=float)
-        assert img.shape[0] > 500 and img.std() > 10  # not blank
+        img = mpimg.imread(f)[..., :3].mean(axis=-1)
+        assert img.shape[0] > 500 and img.std() > 0.04  # not blank
     assert s["completed"]
 
 
