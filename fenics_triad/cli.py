@@ -10,6 +10,7 @@ import argparse
 import csv
 import logging
 import math
+import os
 import signal
 import sys
 import time
@@ -33,7 +34,7 @@ def _run_case(scene_path, out, overrides, a, restart=False, label=""):
     quiet = a.quiet
     scene = load_scene(scene_path, overrides)
     progress = Progress(comm, "none" if quiet else a.progress, a.progress_interval,
-                        label=label, ramp_steps=scene["loading"]["ramp_steps"]
+                        label=label or a.progress_label, ramp_steps=scene["loading"]["ramp_steps"]
                         if scene["loading"]["sigma_xx"] else 0)
     try:
         summary = run_scene(scene, out, comm, progress, restart=restart)
@@ -78,7 +79,16 @@ def cmd_sweep(a) -> int:
     out = Path(a.out)
     rows, stopped = [], []
     t0 = time.perf_counter()
-    for k, v in enumerate(values):
+    if a.jobs < 0:
+        raise InputError("--jobs", f"expected a positive number of cases at once, got {a.jobs}")
+    jobs = a.jobs or (min(os.cpu_count() or 1, len(values)) if MPI.COMM_WORLD.size == 1
+                      else 1)
+    if jobs > 1 and MPI.COMM_WORLD.size > 1:
+        raise InputError("--jobs", "side-by-side cases run serially each; under mpirun each "
+                         "case runs on all ranks (leave --jobs out)")
+    if jobs > 1:
+        rows, stopped = _sweep_in_processes(a, values, out, jobs)
+    for k, v in enumerate(values if jobs == 1 else ()):
         if k and not a.quiet and MPI.COMM_WORLD.rank == 0:
             left = (time.perf_counter() - t0) / k * (len(values) - k)
             print(f"sweep: case {k + 1}/{len(values)} (sigma_xx = {v:g} Pa), "
@@ -121,6 +131,59 @@ def cmd_sweep(a) -> int:
     return 0
 
 
+def _sweep_in_processes(a, values, out: Path, jobs: int):
+    """Run the cases side by side, ``jobs`` serial processes at a time (each one
+    ``fenics-triad run``, one BLAS thread each); a signal stops them all."""
+    import json
+    import subprocess
+
+    env = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", **os.environ}
+    progress = "none" if a.quiet or a.progress == "none" else "log"
+    pending = list(enumerate(values))
+    running: dict = {}
+    interrupted = []
+
+    def stop(signum, _frame):
+        interrupted.append(signum)
+        for proc in running.values():
+            proc.send_signal(signal.SIGTERM)
+
+    before = {n: signal.signal(n, stop) for n in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        while pending or running:
+            while pending and len(running) < jobs and not interrupted:
+                k, v = pending.pop(0)
+                cmd = [sys.executable, "-m", "fenics_triad.cli", "run", str(a.scene), "--out",
+                       str(out / f"sigma_xx_{v:g}"), "--progress", progress,
+                       "--progress-interval", str(a.progress_interval), "--progress-label",
+                       f"case {k + 1}/{len(values)}",
+                       *[x for kv in (a.set or []) for x in ("--set", kv)],
+                       "--set", f"loading.sigma_xx={v!r}", *(["--quiet"] if a.quiet else [])]
+                running[k] = subprocess.Popen(cmd, env=env, start_new_session=True)
+            if interrupted:
+                pending.clear()
+            for k in [k for k, proc in running.items() if proc.poll() is not None]:
+                running.pop(k)
+            time.sleep(0.2)
+    finally:
+        for n, handler in before.items():
+            signal.signal(n, handler)
+    rows, stopped = [], []
+    for v in values:
+        path = out / f"sigma_xx_{v:g}" / "summary.json"
+        try:
+            s = json.loads(path.read_text())
+        except (OSError, ValueError):
+            stopped.append(f"not run: {v:g} Pa")
+            continue
+        rows.append(s)
+        if not s["completed"]:
+            stopped.append(f"{v:g} Pa: {s['stop_reason']}")
+    if interrupted:
+        stopped.append("interrupted")
+    return rows, stopped
+
+
 def cmd_plot(a) -> int:
     from .plots import plot_directory
 
@@ -149,6 +212,8 @@ def _progress_options(p) -> None:
                    "seconds (log), or none; auto: bar on a terminal, else log")
     p.add_argument("--progress-interval", type=float, default=5.0, metavar="S",
                    help="seconds between progress lines in log mode (default 5)")
+    p.add_argument("--progress-label", default="", metavar="TEXT",
+                   help="a label in front of each progress line (a sweep labels its cases)")
 
 
 def _parser():
@@ -185,6 +250,9 @@ def _parser():
                    help="override a scene key in every case (repeatable)")
     s.add_argument("--quiet", action="store_true", help="no progress and no summary lines")
     _progress_options(s)
+    s.add_argument("--jobs", type=int, default=0, metavar="N",
+                   help="cases run side by side, each a serial process (default: one per "
+                   "core, at most one per case; under mpirun 1, each case on all ranks)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG/PDF plots")
     s.add_argument("--experiment", default=None, metavar="CSV",
                    help="measured curve CSV (displacement_m, force_N[, force_min_N, "

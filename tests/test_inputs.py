@@ -286,12 +286,13 @@ def test_sweep_arguments_are_checked_before_any_case(tmp_path, capsys):
 
 
 @pytest.mark.serial
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_the_whole_sweep(tmp_path, signum):
+@pytest.mark.parametrize("signum, jobs", [(signal.SIGINT, 1), (signal.SIGTERM, 1),
+                                          (signal.SIGTERM, 2)])
+def test_a_signal_stops_the_whole_sweep(tmp_path, signum, jobs):
     out = tmp_path / "sw"
     p = subprocess.Popen(CLI + ["sweep", str(QUICK), "--sigma-xx", "0,384e3", "--out", str(out),
-                                "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+                                "--no-plots", "--jobs", str(jobs)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
     curve = out / "sigma_xx_0" / "curve.csv"
     t0 = time.time()
     while not (curve.is_file() and len(curve.read_text().splitlines()) > 10):
@@ -300,12 +301,30 @@ def test_a_signal_stops_the_whole_sweep(tmp_path, signum):
     p.send_signal(signum)
     _, stderr = p.communicate(timeout=120)
     assert p.returncode == 3, stderr
-    assert "Traceback" not in stderr and "interrupted" in stderr and "not run" in stderr
-    assert not (out / "sigma_xx_384000").exists()
+    assert "Traceback" not in stderr and "interrupted" in stderr
+    if jobs == 1:  # the next case never starts
+        assert "not run" in stderr and not (out / "sigma_xx_384000").exists()
+    cases = sorted(out.glob("sigma_xx_*/summary.json"))
+    assert cases and all(not json.loads(c.read_text())["completed"] for c in cases)
     summary = json.loads((out / "sigma_xx_0" / "summary.json").read_text())
-    rows = curve.read_text().splitlines()
-    assert summary["completed"] is False and summary["n_steps"] == len(rows) - 1
-    assert (out / "sweep.csv").read_text().splitlines()[1].split(",")[4] == "False"
+    assert summary["n_steps"] == len(curve.read_text().splitlines()) - 1
+    assert all(ln.split(",")[4] == "False"
+               for ln in (out / "sweep.csv").read_text().splitlines()[1:])
+
+
+@pytest.mark.serial
+def test_cases_side_by_side_give_the_serial_curves(tmp_path):
+    for jobs in (1, 2):
+        r = subprocess.run(CLI + ["sweep", str(QUICK), "--sigma-xx", "0,384e3", "--out",
+                                  str(tmp_path / f"j{jobs}"), "--no-plots", "--jobs", str(jobs),
+                                  "--progress", "none"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+
+    def rows(path):  # every column but wall_s
+        return [ln.rsplit(",", 1)[0] for ln in path.read_text().splitlines()]
+    for case in ("sigma_xx_0", "sigma_xx_384000"):
+        assert rows(tmp_path / "j1" / case / "curve.csv") == \
+            rows(tmp_path / "j2" / case / "curve.csv")
 
 
 def test_help_lists_the_exit_statuses_and_version(capsys):
