@@ -106,7 +106,8 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
     for k in data:
         s = k["summary"]
         done = s["completed"] is True
-        label = f"sigma_xx = {s['sigma_xx_Pa'] / 1e3:g} kPa" + ("" if done else " (stopped)")
+        label = rf"$\sigma_{{xx}}$ = {s['sigma_xx_Pa'] / 1e3:g} kPa" + \
+            ("" if done else " (stopped)")
         mu, mP = machine_curve(k["u"], k["P"])
         (line,) = ax.plot(mu * 1e3, mP, "-" if done else "--", lw=1.6, label=label)
         c = line.get_color()
@@ -118,8 +119,8 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
             ax.plot(k["u"][j] * 1e3, k["P"][j], "s", ms=10, mfc="none", mew=1.2, color=c,
                     zorder=3)
     # legend entries for the marks and the thin line, once
-    ax.plot([], [], "o", ms=5, color="0.3", label="P_max")
-    ax.plot([], [], "s", ms=10, mfc="none", color="0.3", label="P_d")
+    ax.plot([], [], "o", ms=5, color="0.3", label=r"$P_{max}$")
+    ax.plot([], [], "s", ms=10, mfc="none", color="0.3", label=r"$P_d$")
     ax.plot([], [], "-", lw=0.6, color="0.3", label="computed path (snap-backs)")
     if experiment is not None:
         u, P, lo, hi = _experiment(Path(experiment))
@@ -135,7 +136,8 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
     if len(data) > 1:
         sx = np.array([k["summary"]["sigma_xx_Pa"] for k in data]) / 1e3
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(8, 3.5))
-        for ax, key, lab in ((a1, "P_max_N", "P_max [N]"), (a2, "G_f_J_m2", "G_f [J/m^2]")):
+        for ax, key, lab in ((a1, "P_max_N", r"$P_{max}$ [N]"),
+                             (a2, "G_f_J_m2", r"$G_f$ [J/m$^2$]")):
             vals = np.array([k["summary"][key] if k["summary"][key] is not None
                              else np.nan for k in data], dtype=float)
             done = np.array([k["summary"]["completed"] is True for k in data])
@@ -145,7 +147,7 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
             if (~done).any():
                 ax.plot(sx[~done], vals[~done], "x", color="C3", ls="none",
                         label="stopped (not a result)")
-            ax.set_xlabel("sigma_xx [kPa]")
+            ax.set_xlabel(r"$\sigma_{xx}$ [kPa]")
             ax.set_ylabel(lab)
             ax.legend(fontsize=8)
         written += _save(fig, d / "trends")
