@@ -5,7 +5,8 @@ Each key of the shipped scenes and of Table I gets random values of every TOML t
 scene is either refused with one line naming a key (the mutated one, where its type or
 finiteness is wrong) or accepted as a scene whose numbers are all finite. The CI run is
 bounded in examples; ``pytest -m slow tests/test_fuzz.py`` also starts the command on
-accepted and refused values and checks its exit status, stderr and summary.json.
+accepted and refused values (60, or FENICS_TRIAD_FUZZ_EXAMPLES) and checks its exit
+status, stderr and summary.json.
 """
 
 import datetime as dt
@@ -113,8 +114,8 @@ def _toml(value) -> str:
 
 @pytest.mark.slow
 @pytest.mark.serial
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                 HealthCheck.function_scoped_fixture])
+@settings(max_examples=int(os.environ.get("FENICS_TRIAD_FUZZ_EXAMPLES", "60")), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(key=st.sampled_from(SCENE_KEYS), value=scalars)
 def test_the_command_on_random_values(tmp_path_factory, key, value):
     """Exit 2 with one line, or a run that starts (stopped after a few seconds by a
