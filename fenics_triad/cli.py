@@ -304,6 +304,15 @@ def main(argv=None) -> int:
         return 3
 
 
+def entry() -> None:
+    """The console script: main's exit status, which a signal after the run (while the
+    interpreter and MPI shut down, with every file written) no longer changes."""
+    status = main()
+    for n in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(n, signal.SIG_IGN)
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
 

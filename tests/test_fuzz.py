@@ -133,6 +133,9 @@ def test_the_command_on_random_values(tmp_path_factory, key, value):
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=120)
     assert "Traceback" not in err, err
+    if p.returncode == -signal.SIGTERM:  # stopped before the run had started (imports)
+        assert not out.exists(), err
+        return
     assert p.returncode in (0, 2, 3), err
     if p.returncode == 2:
         assert len(err.strip().splitlines()) == 1 and not (out / "summary.json").exists()
