@@ -71,11 +71,12 @@ def cmd_sweep(a) -> int:
     if not values or not all(math.isfinite(v) for v in values):
         raise InputError("--sigma-xx", f"expected comma-separated finite numbers (Pa), got "
                          f"{a.sigma_xx[:40]!r}")
-    # every case's scene is checked before the first one runs
+    # every case's scene, parameters and mesh file are checked before the first one runs
+    from .gaptest import check_inputs
     from .scene import load_scene
 
     for v in values:
-        load_scene(a.scene, [*(a.set or []), f"loading.sigma_xx={v!r}"])
+        check_inputs(load_scene(a.scene, [*(a.set or []), f"loading.sigma_xx={v!r}"]))
     out = Path(a.out)
     rows, stopped = [], []
     t0 = time.perf_counter()
@@ -88,6 +89,8 @@ def cmd_sweep(a) -> int:
                          "case runs on all ranks (leave --jobs out)")
     if jobs > 1:
         rows, stopped = _sweep_in_processes(a, values, out, jobs)
+        if rows is None:
+            return 2
     for k, v in enumerate(values if jobs == 1 else ()):
         if k and not a.quiet and MPI.COMM_WORLD.rank == 0:
             left = (time.perf_counter() - t0) / k * (len(values) - k)
@@ -141,6 +144,7 @@ def _sweep_in_processes(a, values, out: Path, jobs: int):
     progress = "none" if a.quiet or a.progress == "none" else "log"
     pending = list(enumerate(values))
     running: dict = {}
+    codes: dict = {}
     interrupted = []
 
     def stop(signum, _frame):
@@ -163,11 +167,13 @@ def _sweep_in_processes(a, values, out: Path, jobs: int):
             if interrupted:
                 pending.clear()
             for k in [k for k, proc in running.items() if proc.poll() is not None]:
-                running.pop(k)
+                codes[k] = running.pop(k).returncode
             time.sleep(0.2)
     finally:
         for n, handler in before.items():
             signal.signal(n, handler)
+    if 2 in codes.values():  # a case refused its input: it said why, in one line
+        return None, None
     rows, stopped = [], []
     for v in values:
         path = out / f"sigma_xx_{v:g}" / "summary.json"

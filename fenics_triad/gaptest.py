@@ -26,7 +26,7 @@ from . import checkpoint, compat, material_point
 from .constitutive import Effects, TriadComposite
 from .errors import InputError, SolverStopped
 from .knit import plain_jersey
-from .mesh import BOTTOM, LEFT, RIGHT, TOP, gap_test_mesh
+from .mesh import BOTTOM, LEFT, RIGHT, TOP, check_mesh_file, gap_test_mesh
 from .output import (
     DirectoryLock,
     ResultWriter,
@@ -51,6 +51,26 @@ def effects_of(scene) -> Effects:
                    m["geometric_stage"])
 
 
+def scene_parameters(scene: dict):
+    """The scene's :class:`~fenics_triad.parameters.Parameters` (its [parameters] table,
+    its model.parameters file, or Table I), or InputError naming the key."""
+    params = scene.get("parameters") or (scene["model"]["parameters"] or None)
+    try:
+        return load_parameters(params)
+    except InputError as e:
+        raise InputError(f"parameters.{e.key}" if params is not None and
+                         not isinstance(params, str) else e.key, e.expected,
+                         e.source or scene.get("source")) from None
+
+
+def check_inputs(scene: dict) -> None:
+    """The checks of a scene's files that :class:`GapTest` makes, without a mesh or a
+    form: its parameters and its mesh file (rank-local; for a sweep's parent)."""
+    scene_parameters(scene)
+    if scene["mesh"]["file"]:
+        check_mesh_file(scene)
+
+
 class GapTest:
     """Mesh, model, problem and solver of one gap-test scene."""
 
@@ -59,13 +79,7 @@ class GapTest:
         paper's plain jersey at the scene's stitch size)."""
         self.scene, self.comm = scene, comm
         g, m = scene["geometry"], scene["model"]
-        params = scene.get("parameters") or (m["parameters"] or None)
-        try:
-            self.params = load_parameters(params)
-        except InputError as e:
-            raise InputError(f"parameters.{e.key}" if params is not None and
-                             not isinstance(params, str) else e.key, e.expected,
-                             e.source or scene.get("source")) from None
+        self.params = scene_parameters(scene)
         if msh is None:
             msh, facets = gap_test_mesh(scene, comm)
         self.mesh, self.facets = msh, facets

@@ -23,7 +23,7 @@ from . import compat
 from .errors import InputError
 
 __all__ = ["BOTTOM", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "band_levels",
-           "build_gap_test_model", "gap_test_mesh"]
+           "build_gap_test_model", "check_mesh_file", "gap_test_mesh"]
 
 BOTTOM, TOP, LEFT, RIGHT, NOTCH, SIDE_FREE = 1, 2, 3, 4, 5, 6
 
@@ -223,3 +223,26 @@ def _open_mesh_file(name: str, scene: dict) -> None:
         missing.insert(0, "a 2D physical group (the cells)")
     if missing:
         raise InputError("mesh.file", "missing physical groups: " + ", ".join(missing))
+
+
+def check_mesh_file(scene: dict) -> None:
+    """Open the scene's mesh.file as :func:`gap_test_mesh` would, check it and close it
+    (this process only), or raise InputError naming it."""
+    import gmsh
+
+    m = scene["mesh"]
+    error = None
+    with compat.sigint_kept():
+        gmsh.initialize()
+        gmsh.option.setNumber("General.Terminal", 0)
+        try:
+            _open_mesh_file(m["file"], scene)
+        except InputError as ex:
+            error = ex.expected
+        except Exception as ex:  # gmsh raises plain Exception on unreadable files
+            error = str(ex).splitlines()[0] if str(ex) else type(ex).__name__
+        finally:
+            gmsh.finalize()
+    if error:
+        raise InputError("mesh.file", f"cannot use mesh {m['file']}: {error}",
+                         scene.get("source"))
