@@ -285,10 +285,11 @@ def _rows(path):
 def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     """The quick scene at 0 kPa: to separation with no unstable jump, the grip travelling
     back where the path snaps back, the two crack tips no more than two band cells apart
-    while the force is above a fifth of P_max (the nudge picks the right tip where they
-    are alike, then the left follows), both past half the ligament. The last, short
-    ligaments break one side first, and the last cells by the free side may break off the
-    crack row (on Debian 13's mesh the left tip's cracked crack-row cells end at 12 mm)."""
+    while the leading one is in the first two thirds of its ligament (the nudge picks the
+    right tip where they are alike, then the left follows; measured: one cell on Debian
+    12's and 13's meshes), both past half the ligament. The last third breaks one side
+    first, and its last cells by the free side may break off the crack row (on Debian
+    13's mesh the left tip's cracked crack-row cells end at 12 of 17 mm)."""
     s = run_scene(load_scene(QUICK, DISSIPATION), tmp_path / "q", MPI.COMM_SELF)
     assert s["completed"] and s["stop_reason"] == "separation"
     assert s["n_unstable_jumps"] == 0
@@ -303,8 +304,7 @@ def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     band = load_scene(QUICK)["mesh"]["band_size"]
     ligament = 0.025 - load_scene(QUICK)["geometry"]["notch_length"] / 2
     assert min(left[-1], right[-1]) > 0.5 * ligament
-    force = np.array([float(r["force_N"]) for r in rows])
-    growing = force > 0.2 * s["P_max_N"]
+    growing = np.maximum(left, right) <= 2 / 3 * ligament
     assert np.abs(left - right)[growing].max() <= 2 * band + 1e-12
     # what the machine records: the grip never travels back, and its area is W (to the
     # 10 digits of curve.csv)
