@@ -159,12 +159,7 @@ def _gap_test_mesh(scene: dict, comm):
         gmsh.option.setNumber("General.Terminal", 0)
         error = None
         if m["file"]:
-            try:
-                _open_mesh_file(m["file"], scene)
-            except InputError as ex:
-                error = ex.expected
-            except Exception as ex:  # gmsh raises plain Exception on unreadable files
-                error = str(ex).splitlines()[0] if str(ex) else type(ex).__name__
+            error = _mesh_file_error(scene)
         else:
             build_gap_test_model(g["width"], g["height"], g["notch_length"], g["notch_width"],
                                  m["far_size"], m["band_size"], m["band_height"],
@@ -183,6 +178,17 @@ def _gap_test_mesh(scene: dict, comm):
     if comm.rank == rank:
         gmsh.finalize()
     return msh, facets
+
+
+def _mesh_file_error(scene: dict) -> str | None:
+    """Load the scene's mesh.file into gmsh (initialised); what is wrong with it, or None."""
+    try:
+        _open_mesh_file(scene["mesh"]["file"], scene)
+    except InputError as ex:
+        return ex.expected
+    except Exception as ex:  # gmsh raises plain Exception on unreadable files
+        return str(ex).splitlines()[0] if str(ex) else type(ex).__name__
+    return None
 
 
 #: The first line of a gmsh mesh file, ASCII or binary (format 2 and 4).
@@ -231,16 +237,11 @@ def check_mesh_file(scene: dict) -> None:
     import gmsh
 
     m = scene["mesh"]
-    error = None
     with compat.sigint_kept():
         gmsh.initialize()
         gmsh.option.setNumber("General.Terminal", 0)
         try:
-            _open_mesh_file(m["file"], scene)
-        except InputError as ex:
-            error = ex.expected
-        except Exception as ex:  # gmsh raises plain Exception on unreadable files
-            error = str(ex).splitlines()[0] if str(ex) else type(ex).__name__
+            error = _mesh_file_error(scene)
         finally:
             gmsh.finalize()
     if error:
