@@ -102,7 +102,7 @@ class TriadComposite:
         effects: which mechanisms enter the forms.
         plane: 2D plane stress (H block diagonal) or 3D.
         band_energy: what the crack band keeps per crack area: "total" (each law's whole
-            dissipation, the energy stored to its onset included: design.md's "h g_f constant")
+            dissipation, the energy stored to its onset included: h g_f constant)
             or "post_onset" (only the part after the onset; not mesh-objective, README).
         band_axis: the axis along which the band stretches each law's branch: "strain"
             (the law's own; in Hencky strain a fine band must open by h (e^(eps/rho) - 1)
