@@ -658,7 +658,7 @@ def _finish_jump(s, p, target, mode, sol, res, err):
 
 def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
     p, s = gt.problem, gt.solver
-    sol, load = scene["solver"], scene["loading"]
+    sol = scene["solver"]
     if state.get("mode") is None:
         state["mode"] = "opening" if sol["control"] == "crack_opening" else "grip"
     if state["tau"] is None:  # a fresh start (a restart brings its controller state)
@@ -763,19 +763,29 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
                      opening_steps=state["opening_steps"] + 1,
                      hold_passes=by_jump_rule and (held or stag_cut < math.inf))
         save_checkpoint()
-        if state["P_max"] > 0 and state["step_Pmax"] < state["step"] and \
-                P < sol["stop_force_fraction"] * state["P_max"] and \
-                state["first_rupture"] is not None:
-            return "separation"
-        if abs(s.lam) > load["max_grip_travel"]:
-            e = gt.model.effects
-            if not (e.yarn_axial_damage or e.yarn_transverse_damage):
-                # intact yarns bridge any crack: separation is impossible, the travel ends it
-                return "grip travel reached"
-            raise SolverStopped(f"grip travel {s.lam:.4g} m > loading.max_grip_travel "
-                                f"before separation (force {P:.4g} N)")
+        reason = _end_of_step(gt, state, P)
+        if reason:
+            return reason
     raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")
 
+
+def _end_of_step(gt: GapTest, state, P: float) -> str | None:
+    """Why the run ends after a converged step at force P, or None: separation (the force
+    below solver.stop_force_fraction of P_max after the peak and a yarn rupture), or the
+    grip travel. Raises SolverStopped where the travel ends a run that could separate."""
+    sol, load, lam = gt.scene["solver"], gt.scene["loading"], gt.solver.lam
+    if state["P_max"] > 0 and state["step_Pmax"] < state["step"] and \
+            P < sol["stop_force_fraction"] * state["P_max"] and \
+            state["first_rupture"] is not None:
+        return "separation"
+    if abs(lam) > load["max_grip_travel"]:
+        e = gt.model.effects
+        if not (e.yarn_axial_damage or e.yarn_transverse_damage):
+            # intact yarns bridge any crack: separation is impossible, the travel ends it
+            return "grip travel reached"
+        raise SolverStopped(f"grip travel {lam:.4g} m > loading.max_grip_travel "
+                            f"before separation (force {P:.4g} N)")
+    return None
 
 
 def _dissipation_phase(gt: GapTest, scene, commit, state, save_checkpoint, saved) -> str:
@@ -783,7 +793,7 @@ def _dissipation_phase(gt: GapTest, scene, commit, state, save_checkpoint, saved
     control until a step releases solver.release_switch of the ligament's fracture energy,
     then steps of released secant energy (pathfollow.py), back to opening control where a
     crack arrests, and the last of the ligament under grip control."""
-    s, sol, load = gt.solver, scene["solver"], scene["loading"]
+    s, sol = gt.solver, scene["solver"]
     path = DissipationPath(s, gt.path_settings, perturb=gt.break_symmetry)
     if state.get("path") is not None:  # a restart
         path.restore(state["path"], saved)
@@ -808,14 +818,7 @@ def _dissipation_phase(gt: GapTest, scene, commit, state, save_checkpoint, saved
         state.update(opening_steps=state["opening_steps"] + 1, mode=path.mode,
                      path=path.state())
         save_checkpoint(path.trail_arrays())
-        if state["P_max"] > 0 and state["step_Pmax"] < state["step"] and \
-                P < sol["stop_force_fraction"] * state["P_max"] and \
-                state["first_rupture"] is not None:
-            return "separation"
-        if abs(s.lam) > load["max_grip_travel"]:
-            e = gt.model.effects
-            if not (e.yarn_axial_damage or e.yarn_transverse_damage):
-                return "grip travel reached"
-            raise SolverStopped(f"grip travel {s.lam:.4g} m > loading.max_grip_travel "
-                                f"before separation (force {P:.4g} N)")
+        reason = _end_of_step(gt, state, P)
+        if reason:
+            return reason
     raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")
