@@ -10,6 +10,7 @@ controlling the step size.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import sys
@@ -491,6 +492,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                     **(regions.split(cells["dissipated"]) if cells else {}))
 
     completed, reason = False, ""
+    stop_mode = None  # the tangent's critical mode where the solver stopped
     try:
         # phase 1: sigma_xx ramp, grips held
         if load["sigma_xx"]:
@@ -516,6 +518,9 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         reason = str(e)
         if max(state["coarse_omega"]) >= sol["damage_cap"]:
             reason += "; cells wider than h_ref had ruptured (unregularised)"
+        stop_mode = _critical_mode(gt, saved)
+        if stop_mode is not None:
+            reason += f"; at the last converged step {stop_mode.describe()}"
     except KeyboardInterrupt:
         reason = "interrupted"
     finally:
@@ -523,6 +528,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             if rows:
                 writer.fields(float(state["step"]))
             result = summary(completed, reason)
+            result["stop_mode"] = None if stop_mode is None else dataclasses.asdict(stop_mode)
             bad = non_finite({k: result[k] for k in RESULT_FIGURES})
             if bad:  # an overflow is never a result
                 result.update(completed=False, stop_reason=f"non-finite result ({bad})")
@@ -531,6 +537,19 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
             s.destroy()
             lock.release()
     return result
+
+
+def _critical_mode(gt: GapTest, saved: dict):
+    """The tangent's critical mode at the last converged state of an implicit run (None
+    for the other schemes, whose forms hold a history of their own, or before a step)."""
+    p = gt.problem
+    if p.scheme != "implicit" or not saved:
+        return None
+    p.w.x.array[:] = saved["w"]
+    if p.has_history:
+        p.kappa_old.x.array[:] = saved["kappa"]
+        p.free_history()
+    return gt.solver.critical_mode()
 
 
 class _Regions:

@@ -395,6 +395,24 @@ class TriadProblem:
             cells = self.secant_energy_cells()
         return self.mesh.comm.allreduce(float(cells.sum()), op=MPI.SUM)
 
+    def unknowns(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        """(name, owned local indices in w, their coordinates) of each unknown field: u_x,
+        u_y (, u_z) and, in 2D, the out-of-plane strain e33 (a DG dof sits in its cell)."""
+        n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+        names = ("u_x", "u_y", "u_z")[:self.mesh.geometry.dim]
+        subs = [(names[i], self.W.sub(0).sub(i)) for i in range(len(names))] if self.plane \
+            else [(names[i], self.W.sub(i)) for i in range(len(names))]
+        if self.plane:
+            subs.append(("e33", self.W.sub(1)))
+        out = []
+        for name, sub in subs:
+            V, dofs = sub.collapse()
+            dofs = np.asarray(dofs)
+            x = V.tabulate_dof_coordinates()
+            owned = dofs < n_owned
+            out.append((name, dofs[owned], x[owned]))
+        return out
+
     def min_jacobian(self) -> float:
         """Smallest in-plane (2D) or full (3D) det F over the quadrature points that are not
         broken."""

@@ -42,7 +42,7 @@ from dolfinx.fem import petsc as fem_petsc
 
 from . import compat
 
-__all__ = ["MODES", "BorderedNewton", "HistoryBounds", "NewtonResult"]
+__all__ = ["MODES", "BorderedNewton", "CriticalMode", "HistoryBounds", "NewtonResult"]
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +58,26 @@ class NewtonResult:
     #: largest damage by which the converged history in the forms differs from the one
     #: committed (implicit scheme; 0 elsewhere)
     history_mismatch: float = 0.0
+
+
+@dataclasses.dataclass
+class CriticalMode:
+    """The tangent's eigenpair nearest zero (:meth:`BorderedNewton.critical_mode`)."""
+
+    #: its eigenvalue (of the tangent scaled by its diagonal: about 1 for a regular dof)
+    ratio: float
+    #: each unknown field's share of the (scaled) mode's squared norm (they add up to 1)
+    shares: dict
+    #: the field and the coordinates (m) of the mode's largest entry
+    field: str
+    point: list
+
+    def describe(self) -> str:
+        field = max(self.shares, key=self.shares.get)
+        where = ", ".join(f"{1e3 * c:.2f}" for c in self.point[:2])
+        return (f"the tangent's eigenvalue nearest zero is {self.ratio:.2g} (scaled by its "
+                f"diagonal: about 1 for a regular dof), in a mode "
+                f"{100 * self.shares[field]:.4g}% {field}, largest at ({where}) mm")
 
 
 class HistoryBounds:
@@ -83,8 +103,10 @@ class HistoryBounds:
         cycling = (self.flips >= self.max_flips) & ~held & ~following
         changed = p.mesh.comm.allreduce(bool(cycling.any()), op=MPI.LOR)
         if changed:
-            # following (not holding, nor freezing in the state of the moment) measured
-            # fewest iterations on the gap test
+            # following, and the rounds after convergence holding those that unloaded,
+            # keeps the branch on which the weaker of two rows localises; holding them
+            # instead (the secant tangent) lands on one where both soften
+            # (test_pathfollow), though it passes the reference scene's stall at 872 kPa
             p.follow_history(cycling)
         return changed
 
@@ -165,6 +187,7 @@ class BorderedNewton:
         self.ksp.setErrorIfNotConverged(True)
         self.n_factorisations = 0
         self._d1_current = False  # d1 belongs to the current factorisation
+        self._release_at = None  # (the state's arrays, D there): released()
 
     # -- assembled quantities --------------------------------------------------------
     def _assemble_residual(self) -> None:
@@ -184,8 +207,20 @@ class BorderedNewton:
 
     def released(self) -> float:
         """D(w): the secant energy released by the damage growth of the step (per unit
-        thickness in 2D), at the current state."""
-        return self.p.mesh.comm.allreduce(fem.assemble_scalar(self.p.release_form), op=MPI.SUM)
+        thickness in 2D), at the current state.
+
+        Kept for the state it was assembled at: the merit test of an accepted update, the
+        next iteration and the step's bookkeeping ask for the same state's value, and
+        the form evaluates the whole model."""
+        p = self.p
+        arrays = [f.x.array for f in (p.w, p.kappa_old, p.kappa_lower, p.kappa_upper)]
+        key = self._release_at
+        same = key is not None and all(np.array_equal(a, b) for a, b in zip(arrays, key[0]))
+        if p.mesh.comm.allreduce(same, op=MPI.LAND):
+            return key[1]
+        value = p.mesh.comm.allreduce(fem.assemble_scalar(p.release_form), op=MPI.SUM)
+        self._release_at = ([a.copy() for a in arrays], value)
+        return value
 
     def _release_gradient(self):
         with self.h.localForm() as hl:
@@ -205,15 +240,20 @@ class BorderedNewton:
     def _merit(self, target, mode, rnorm, ref, gap, scale):
         """(|R| / |R_unconstrained|)^2 + (constraint gap / target)^2 of the trial state
         (its residual assembled), as a callable with ``start`` the current value."""
-        def merit():
+        start = (rnorm / max(ref, 1e-300)) ** 2 + (gap / scale) ** 2
+
+        def merit(bound=np.inf):
+            """The trial's merit; once its residual's share alone exceeds ``bound`` that
+            share (the constraint's, a form of the whole model, is not evaluated)."""
             trial_ref = self.b.norm()
             r = self.b.copy()
             fem_petsc.set_bc(r, self.bcs)
-            value = (r.norm() / max(trial_ref, 1e-300)) ** 2 + \
-                (self._gap(target, mode)[0] / scale) ** 2
+            value = (r.norm() / max(trial_ref, 1e-300)) ** 2
             r.destroy()
-            return value
-        merit.start = (rnorm / max(ref, 1e-300)) ** 2 + (gap / scale) ** 2
+            if value > bound:
+                return value
+            return value + (self._gap(target, mode)[0] / scale) ** 2
+        merit.start = start
         return merit
 
     # -- Newton ----------------------------------------------------------------------
@@ -286,8 +326,9 @@ class BorderedNewton:
             if it == limit:
                 break
             if bounds is not None and bounds.observe():
-                log.debug("  %d components follow their drive",
-                          int(self.p.history_mode()[1].sum()))
+                held, following = self.p.history_mode()
+                log.debug("  %d components held, %d follow their drive", int(held.sum()),
+                          int(following.sum()))
                 self._assemble_residual()  # the forms' history changed at some points
                 fem_petsc.set_bc(self.b, self.bcs)
                 gap, scale = self._gap(target, mode)
@@ -320,6 +361,47 @@ class BorderedNewton:
                 return NewtonResult(False, it, rnorm, "NaN/Inf or det F <= 0 in every trial state")
             fresh = True  # _update assembled the residual of the accepted state
         return NewtonResult(False, limit, rnorm, "no convergence")
+
+    def critical_mode(self, iterations: int = 30) -> CriticalMode | None:
+        """The eigenpair nearest zero of the tangent scaled by its diagonal,
+        D^-1/2 K D^-1/2 (the free rows; a dof as stiff as its diagonal says has eigenvalues
+        near 1, whatever its units), by inverse iteration on K's factorisation, and where
+        it lives. A solve that stalls at any step size has a tangent singular in a mode
+        that no control moves. None if the tangent cannot be factorised."""
+        if not self._factorise():
+            return None
+        comm = self.p.mesh.comm
+        v, y = self.b.duplicate(), self.b.duplicate()
+        diag = self.A.getDiagonal()
+        d = np.abs(diag.array_r)
+        floor = 1e-300 + 1e-12 * comm.allreduce(float(d.max(initial=0.0)), op=MPI.MAX)
+        root = np.sqrt(np.maximum(d, floor))
+        root[self._bc_rows] = 1.0
+        v.set(1.0)
+        fem_petsc.set_bc(v, self.bcs)  # 0 on the constrained rows, which K^-1 keeps
+        for _ in range(iterations):
+            v.scale(1.0 / v.norm())
+            v.array[:] *= root
+            if not self._backsolve(v, y):
+                return None
+            y.array[:] *= root
+            y.copy(v)
+        v.scale(1.0 / v.norm())
+        y.array[:] = v.array_r / root
+        x = y.copy()
+        self.A.mult(x, y)
+        eigenvalue = x.dot(y)
+        shares, where = {}, (-1.0, None, None)
+        for name, dofs, coords in self.p.unknowns():
+            part = v.array_r[dofs]
+            shares[name] = comm.allreduce(float(part @ part), op=MPI.SUM)
+            k = int(np.argmax(np.abs(part))) if part.size else -1
+            here = (float(abs(part[k])), name, coords[k].tolist()) if k >= 0 \
+                else (-1.0, None, None)
+            where = max(where, *comm.allgather(here), key=lambda t: t[0])
+        for obj in (v, y, x, diag):
+            obj.destroy()
+        return CriticalMode(eigenvalue, shares, where[1], where[2])
 
     def stagger(self, target: float, mode: str, tolerance: float, max_passes: int,
                 res: NewtonResult, err: float, correct=None, stop=None):
@@ -369,7 +451,7 @@ class BorderedNewton:
             w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             self._assemble_residual()
             if np.isfinite(self.b.norm()) and self.p.min_jacobian() > 0:
-                if merit is None or merit() <= 4 * merit.start:
+                if merit is None or merit(4 * merit.start) <= 4 * merit.start:
                     w0.destroy()
                     return True
                 fallback = fallback or a

@@ -135,6 +135,81 @@ def test_dissipation_control_follows_the_bar_s_snap_back_exactly(measure):
     st.destroy()
 
 
+def test_the_release_kept_per_state_is_the_one_assembled_there():
+    """BorderedNewton.released() keeps D for the state it was assembled at: after a
+    dissipation step, after a change of the state and after a change of the history
+    bounds it equals a fresh assembly of the release form (a stale value would steer a
+    step to the wrong release)."""
+    model = _bar_model()
+    law = model.params.yarn_axial_damage
+    kappa0 = law.eps_N0 + 1e-4
+    st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(4 * H, 5 * H),
+               scheme="implicit", kappa0=[kappa0], release=True)
+    exact = _ExactBar(model, "small", kappa0)
+    assert st.follow([0.999 * L * (exact.stretch(kappa0) - 1)]).converged
+    assert st.follow([H * (kappa0 + 1e-6)], mode="opening").converged
+    s, p = st.solver, st.problem
+
+    def fresh():
+        return p.mesh.comm.allreduce(fem.assemble_scalar(p.release_form), op=MPI.SUM)
+
+    path = st.follow([2e-4 * H * WIDTH * exact.E * law.eps_N0 ** 2] * 2, mode="dissipation")
+    assert path.converged, path.reason
+    # the step released something, so the history bounds moved off kappa_n
+    for change in ("none", "state", "bounds", "history"):
+        if change == "state":
+            p.w.x.array[:] *= 1.001
+        elif change == "bounds":
+            p.kappa_lower.x.array[:] = p.kappa_old.x.array + 2e-3
+        elif change == "history":
+            p.kappa_old.x.array[:] -= 1e-3
+        value = s.released()
+        assert value == pytest.approx(fresh(), rel=1e-12, abs=1e-300), change
+        assert s.released() == value  # asked again: the same
+    st.destroy()
+
+
+@pytest.mark.serial
+def test_the_critical_mode_is_the_tangent_s_eigenpair_nearest_zero():
+    """BorderedNewton.critical_mode (inverse iteration on the factorisation, what a stalled
+    run reports) against a dense eigen-decomposition of the same assembled tangent's free
+    block, on the bar (a fifth of it matrix, so e33 is stiff) softening past its peak: the
+    eigenvalue, and each field's share."""
+    bar = _bar_model()
+    model = TriadComposite(dataclasses.replace(bar.params,
+                                               volume_fraction=VolumeFraction(0.2, 0.8)),
+                           bar.triads, bar.effects, plane=True)
+    law = model.params.yarn_axial_damage
+    kappa0 = law.eps_N0 + 1e-4
+    st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(4 * H, 5 * H),
+               scheme="implicit", kappa0=[kappa0], release=True)
+    exact = _ExactBar(model, "small", kappa0)
+    assert st.follow([0.999 * L * (exact.stretch(kappa0) - 1)]).converged
+    assert st.follow([H * (kappa0 + 1e-6)], mode="opening").converged
+    dtau = 0.05 * H * WIDTH * exact.E * law.eps_N0 ** 2
+    assert st.follow([dtau] * 3, mode="dissipation").converged
+    s, p = st.solver, st.problem
+    p.free_history()
+    mode = s.critical_mode(iterations=200)
+    assert mode is not None
+    K = s.A.convert("dense", PETSc.Mat()).getDenseArray()
+    free = np.setdiff1d(np.arange(K.shape[0]), s._bc_rows)
+    root = np.sqrt(np.abs(np.diag(K)[free]))
+    Ks = K[np.ix_(free, free)] / np.outer(root, root)
+    lam, vecs = np.linalg.eig(Ks)
+    k = int(np.argmin(np.abs(lam)))
+    assert abs(lam[k].imag) < 1e-9 * abs(lam).max()
+    assert np.sort(np.abs(lam))[1] > 1.5 * abs(lam[k])  # a mode of its own
+    assert mode.ratio == pytest.approx(lam[k].real, rel=1e-6)
+    v = np.zeros(K.shape[0])
+    v[free] = np.real(vecs[:, k]) / np.linalg.norm(np.real(vecs[:, k]))
+    for name, dofs, _ in p.unknowns():
+        share = float(v[dofs] @ v[dofs])
+        assert mode.shares[name] == pytest.approx(share, rel=1e-6, abs=1e-12), name
+    assert sum(mode.shares.values()) == pytest.approx(1.0, rel=1e-9)
+    st.destroy()
+
+
 def test_the_weaker_of_two_rows_localises_and_the_other_unloads():
     """Two weak rows whose peaks are 0.1% apart: under dissipation control all damage
     goes to the weaker one, the other keeps its history (it unloads elastically)."""
@@ -279,6 +354,29 @@ DISSIPATION = ['solver.scheme="implicit"', 'solver.control="dissipation"',
 def _rows(path):
     with open(path) as fh:
         return list(csv.DictReader(fh))
+
+
+def test_a_stopped_run_reports_its_tangent_s_critical_mode(tmp_path):
+    """A dissipation-controlled run that cannot go on (here: solver.max_steps) reports the
+    eigenpair nearest zero of its last converged tangent in summary.json and in
+    stop_reason; the field shares add up to 1 and the mode lies in the specimen. Serial
+    and 2 ranks report the same mode (a function of the state, not of the partition)."""
+    comm = MPI.COMM_WORLD
+    out = Path(comm.bcast(str(tmp_path), root=0)) / "stop"
+    s = run_scene(load_scene(QUICK, DISSIPATION + ["solver.max_steps=12"]), out, comm)
+    assert not s["completed"] and "max_steps" in s["stop_reason"]
+    assert "eigenvalue nearest zero" in s["stop_reason"]
+    mode = s["stop_mode"]
+    assert sum(mode["shares"].values()) == pytest.approx(1.0, rel=1e-9)
+    x, y = mode["point"][:2]
+    assert abs(x) <= 0.025 + 1e-12 and abs(y) <= 0.025 + 1e-12
+    assert 0 < abs(mode["ratio"]) < 2.0
+    if comm.size == 1:
+        return
+    serial = run_scene(load_scene(QUICK, DISSIPATION + ["solver.max_steps=12"]),
+                       out.with_name(f"serial{comm.rank}"), MPI.COMM_SELF)["stop_mode"]
+    assert mode["ratio"] == pytest.approx(serial["ratio"], rel=1e-6)
+    assert mode["point"] == pytest.approx(serial["point"], abs=1e-12)
 
 
 @pytest.mark.serial
