@@ -132,7 +132,7 @@ class DissipationPath:
         than three times."""
         p, s, st = self.p, self.s, self.settings
         w_n, lam_n, c_n = p.w.x.array.copy(), s.lam, s.opening()
-        cuts, spent, perturbed, handovers = 0, 0, False, 0
+        cuts, spent, perturbed, handovers, hold = 0, 0, False, 0, False
         while True:
             mode, size = self.mode, self.sizes[self.mode]
             if mode == "dissipation":
@@ -140,18 +140,26 @@ class DissipationPath:
             if perturbed:
                 self.perturb()
             target = {"opening": c_n + size, "grip": lam_n + size, "dissipation": size}[mode]
-            res = s.solve(target, mode, max_iterations=st.max_iterations)
+            res = s.solve(target, mode, max_iterations=st.max_iterations, hold=hold)
             spent += res.iterations
             released = s.released() if res.converged and p.has_history else 0.0
+            refused = False
             if res.converged:
                 res.reason = self._refusal(mode, size, lam_n, released)
-                res.converged = not res.reason
+                res.converged, refused = not res.reason, bool(res.reason)
             if res.converged:
                 p.update()
                 res.iterations = spent
                 return StepOutcome(mode, size, res, cuts, released)
             p.w.x.array[:] = w_n
             s.lam = lam_n
+            if not hold and p.has_history and not refused:
+                # Newton did not converge: again at the same size, the points that cycle
+                # held (HistoryBounds), and so for the rest of the step
+                hold = True
+                log.debug("%s step %.3g failed (%s): again with cycling points held", mode,
+                          size, res.reason)
+                continue
             if mode == "dissipation" and self.perturb is not None and not perturbed:
                 # at a symmetric state (two crack tips alike) K is singular in the mode
                 # that lets one tip go first, and Newton cycles between the two; from a

@@ -18,7 +18,8 @@ the linearised constraint g(w) + h . (d2 + dlambda d1) = 0 (the bordered system
 With the implicit scheme the history is max(kappa_n, drive(u)) at every iterate and
 the tangent is consistent. A point at the kink of that max can take turns loading and
 unloading from one iterate to the next (a cycle Newton does not leave); after
-``max_flips`` turns it follows its drive for the rest of the solve, and when the solve
+``max_flips`` turns it follows its drive (asked, it is held at kappa_n) for the rest of
+the solve, and when the solve
 has converged the points whose history in the forms then differs from the one that
 will be committed (max(kappa_n, drive)) by more than ``history_tolerance`` in damage are
 switched (a point that followed its drive below kappa_n is held at kappa_n, a held
@@ -85,15 +86,16 @@ class HistoryBounds:
     ``follow_history``): which points cycle between loading and unloading, and whether
     the converged history is the one the step will commit."""
 
-    def __init__(self, problem, max_flips: int = 2):
-        self.p, self.max_flips = problem, max_flips
+    def __init__(self, problem, max_flips: int = 2, hold: bool = False):
+        self.p, self.max_flips, self.hold = problem, max_flips, hold
         problem.free_history()
         self.flips = np.zeros(problem.kappa_old.x.array.size, dtype=np.int32)
         self._loading = None
 
     def observe(self) -> bool:
         """Count the turns of each component at the current iterate; a component past
-        ``max_flips`` follows its drive from now on. True when bounds changed."""
+        ``max_flips`` follows its drive from now on (``hold``: is held at kappa_n). True
+        when bounds changed."""
         p = self.p
         loading = p.drive_values() > p.kappa_old.x.array
         if self._loading is not None:
@@ -105,9 +107,11 @@ class HistoryBounds:
         if changed:
             # following, and the rounds after convergence holding those that unloaded,
             # keeps the branch on which the weaker of two rows localises; holding them
-            # instead (the secant tangent) lands on one where both soften
-            # (test_pathfollow), though it passes the reference scene's stall at 872 kPa
-            p.follow_history(cycling)
+            # (the secant tangent) lands on one where both soften (test_pathfollow), but
+            # where thousands of components turn on round-off, following lets them soften
+            # backwards and Newton cycles at any step size (the reference scene at
+            # 872 kPa): a solve that failed is tried again holding them
+            (p.hold_history if self.hold else p.follow_history)(cycling)
         return changed
 
     def mismatch(self) -> tuple[float, float, np.ndarray]:
@@ -151,7 +155,7 @@ class BorderedNewton:
             released energy is the path's parameter, not a result: a percent of a step's
             target changes nothing but that step's size.
         max_flips: turns between loading and unloading after which a history component
-            follows its drive for the rest of the solve.
+            follows its drive for the rest of the solve (solve's ``hold``: is held).
         history_tolerance: largest damage by which the converged history in the forms
             may differ from the one committed before the solve goes another round.
         accept_mismatch: after ``max_rounds`` rounds, the largest such difference that
@@ -258,7 +262,8 @@ class BorderedNewton:
 
     # -- Newton ----------------------------------------------------------------------
     def solve(self, target: float, mode: str = "grip", reuse: bool = False,
-              max_iterations: int | None = None, history=None) -> NewtonResult:
+              max_iterations: int | None = None, history=None,
+              hold: bool = False) -> NewtonResult:
         """Iterate until R = 0 and the constraint of ``mode`` holds (MODES).
 
         ``reuse``: start from the last factorisation (modified Newton) and refactorise
@@ -268,13 +273,14 @@ class BorderedNewton:
         Implicit scheme: the history's bounds are managed per solve (HistoryBounds); the
         result's ``history_mismatch`` says how far the converged forms' history is from
         the one :meth:`~fenics_triad.problem.TriadProblem.update` commits. ``history``:
-        hold every point at these values instead (a fixed-point pass).
+        hold every point at these values instead (a fixed-point pass). ``hold``: points
+        that cycle are held at kappa_n rather than following their drive (HistoryBounds).
         """
         if mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
         limit = self.max_iterations if max_iterations is None else max_iterations
         implicit = self.p.scheme == "implicit" and self.p.has_history
-        bounds = HistoryBounds(self.p, self.max_flips) if implicit else None
+        bounds = HistoryBounds(self.p, self.max_flips, hold) if implicit else None
         if implicit and history is not None:
             self.p.kappa_lower.x.array[:] = history
             self.p.kappa_upper.x.array[:] = history

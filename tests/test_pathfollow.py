@@ -270,6 +270,41 @@ def _set_stretch(p, stretch, dim):
     p.w.x.scatter_forward()
 
 
+@pytest.mark.parametrize("hold", [False, True])
+def test_points_that_cycle_follow_their_drive_or_are_held(hold):
+    """HistoryBounds: a component that turns between loading and unloading twice follows
+    its drive from then on (below kappa_n too), or, asked to hold, stays at kappa_n; one
+    that turned once is left free (max(kappa_n, drive))."""
+    from fenics_triad.solver import HistoryBounds
+    p = _homogeneous_problem(Effects(True, True, True, False), "hencky", 2, [0.0, 1.0, 0.0])
+    _set_stretch(p, (1.0, 1.10), 2)
+    p.kappa_old.x.array[:] = p.drive_values()  # every component at its kink
+    kappa_n = p.kappa_old.x.array.copy()
+    bounds = HistoryBounds(p, max_flips=2, hold=hold)
+    assert not bounds.observe()  # at kappa_n: not loading
+    for stretch in (1.11, 1.09):  # loading, then unloading: two turns where it moves
+        _set_stretch(p, (1.0, stretch), 2)
+        changed = bounds.observe()
+    moved = np.abs(p.drive_values() - kappa_n) > 1e-9
+    assert changed and moved.any()
+    held, following = p.history_mode()
+    cycled = moved & (bounds.flips >= 2)
+    assert cycled.any()
+    if hold:
+        assert np.all(held[cycled]) and not following.any()
+        np.testing.assert_array_equal(p.history_in_forms(p.drive_values())[cycled],
+                                      kappa_n[cycled])
+    else:
+        assert np.all(following[cycled]) and not held.any()
+        below = cycled & (p.drive_values() < kappa_n)
+        assert below.any()  # unloading at the end: they follow below kappa_n
+        np.testing.assert_array_equal(p.history_in_forms(p.drive_values())[below],
+                                      p.drive_values()[below])
+    free = ~cycled
+    np.testing.assert_array_equal(p.history_in_forms(p.drive_values())[free],
+                                  np.maximum(kappa_n, p.drive_values())[free])
+
+
 def _vector(form):
     b = fem_petsc.assemble_vector(form)
     b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
