@@ -3,8 +3,9 @@
 Each law takes its driving strain (a history maximum, so damage never heals) and the
 crack-band ratio r = h / h_ref (1: the law as calibrated). The post-onset branch of the
 stress-strain curve sigma = (1 - omega) E eps is stretched along its strain axis by 1/r
-(design.md section 3's first way), so a band of width h dissipates per crack area the
-post-onset energy of one of width h_ref: with eps~ = eps0 + (eps - eps0) r,
+(the first of two crack-band regularisations), so a band of width h dissipates per
+crack area the post-onset energy of one of width h_ref: with
+eps~ = eps0 + (eps - eps0) r,
 
     1 - omega_band(eps) = (1 - omega(eps~)) eps~ / eps,
 
@@ -16,7 +17,7 @@ What this does not keep: the energy E eps0^2 / 2 stored up to the onset is dissi
 too when damage completes, and it scales with h. For Table I's steep laws it is most of
 the total (matrix 96%, yarn axial 83%, yarn transverse 52%), so the band's dissipation
 per crack area falls as the band is refined (README, crack band). With ``total``
-(design.md's second way; the default of TriadComposite and of the scene key
+(the second way; the default of TriadComposite and of the scene key
 model.band_energy) the branch is stretched by 1/rho instead (:func:`band_stretch`),
 which keeps the whole dissipation.
 

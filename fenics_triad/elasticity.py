@@ -41,7 +41,7 @@ class LocalStiffness:
 
 
 def transversely_isotropic(c: TransverselyIsotropic) -> LocalStiffness:
-    """Stiffness from engineering constants by inverting the compliance (design.md 2)."""
+    """Stiffness from engineering constants by inverting the compliance matrix."""
     S = np.array(
         [
             [1 / c.E_N, -c.nu_12 / c.E_N, -c.nu_12 / c.E_N],

@@ -1,6 +1,6 @@
 """The tensile gap test: a centre-notched sheet opened in y, dead-load sigma_xx on its sides.
 
-Load sequence (design.md section 2): sigma_xx is ramped with the grips held, then held
+Load sequence (the paper hangs the weights first): sigma_xx is ramped with the grips held, then held
 constant while the top grip moves in y. The opening phase is driven by the crack
 opening at the notch (indirect displacement control), so the grip displacement may
 snap back; damage is integrated by IMPL-EX, corrected to the implicit step by staggered

@@ -3,7 +3,8 @@
 In 2D plane stress the unknowns are the in-plane displacement and the out-of-plane
 component e33 of the strain measure itself (chosen by the solve so that T_33 = 0);
 F is block diagonal with F_33 = lambda_3(e33). The residual is the work-conjugate
-form integral T : D_w H[dw] dx for every measure (design.md section 3).
+form integral T : D_w H[dw] dx for every measure (ufl.derivative of H), so one code
+path serves small, Green-Lagrange and Hencky strain.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def _g(y):
 
 
 def log_spd_2x2(C):
-    """ln C for a 2 x 2 SPD tensor without eigenvectors (design.md section 3).
+    """ln C for a 2 x 2 SPD tensor without eigenvectors.
 
     With m = tr C / 2 and y = 1 - det C / m^2: ln C = (ln(det C)/2 - g) I + (g/m) C.
     Every term is a smooth function of the invariants, so UFL differentiates it and

@@ -145,7 +145,7 @@ def plain_jersey(
     """The paper's 16 triads along one plain-jersey stitch (Fig. 2C).
 
     Centreline gamma(t) = (t + a sin 2t, h cos t, d cos 2t), t in [0, 2 pi) (K. Crane's
-    plain-knit-yarn, design.md section 2); x is scaled to the wale spacing ``width``
+    plain-knit-yarn curve); x is scaled to the wale spacing ``width``
     (m), y and z to the course spacing ``height`` (m; default keeps the curve's aspect,
     course spacing h + 1/2). Triads 1, 5, 9, 13 (t = 0, pi/2, pi, 3 pi/2) have no
     geometric stage, the others (2-4, 6-8, 10-12, 14-16) do.

@@ -1,7 +1,7 @@
 """Material parameters of the microplane-triad model (Table I), SI units.
 
 Each group of Table I is a small dataclass that checks itself; :class:`Parameters`
-holds them all, reads and writes TOML in the schema of design.md section 5 and
+holds them all, reads and writes TOML (one table per group, keys as in Table I) and
 checks the conditions that couple groups (phi_m + phi_y = 1, continuity of the axial
 law (19) at eps_N1).
 """
@@ -32,7 +32,7 @@ __all__ = [
     "load_parameters",
 ]
 
-#: Values the paper does not give; the default is an assumption (design.md section 2).
+#: Values the paper does not give; the default is an assumption.
 ASSUMED = {"yarn_geometric.E_N": "missing in Table I; 'same order as the matrix stiffness'"}
 
 
@@ -114,7 +114,8 @@ class TransverselyIsotropic:
 
     @property
     def G_23(self) -> float:
-        """Transverse shear modulus E_T / (2 (1 + nu_23)) (design.md section 2)."""
+        """Transverse shear modulus E_T / (2 (1 + nu_23)): the yarn is transversely
+        isotropic, so G_23 is not a constant of its own."""
         return self.E_T / (2.0 * (1.0 + self.nu_23))
 
 
@@ -254,7 +255,7 @@ class Parameters:
         return {name: dataclasses.asdict(getattr(self, name)) for name in _SECTIONS}
 
     def to_toml(self) -> str:
-        """Return TOML text in the schema of design.md, assumed values flagged."""
+        """Return TOML text in the schema :func:`load_parameters` reads, assumed values flagged."""
         lines = []
         for section, values in self.to_dict().items():
             lines.append(f"[{section}]")

@@ -6,7 +6,7 @@ driving strains) in Quadrature functions, and the Expressions that read them.
 :meth:`advance` commits it after the step has converged (dolfinx_materials' split).
 
 Schemes: "implicit" writes kappa = max_value(kappa_old, drive(H(u))) into the residual
-(consistent tangent, singular at the steep drops, design.md section 3); "implex"
+(consistent tangent, singular at the steep drops under grip control); "implex"
 (Oliver, Huespe, Cante 2008) uses kappa extrapolated from the last two converged steps,
 fixed within the step, so the tangent is the damaged secant, regular where damage < 1.
 "staggered" has the forms of "implex" and corrects the extrapolated history by fixed-point
@@ -203,7 +203,7 @@ class TriadProblem:
         # Residual and tangent share the capped damage (a residual stiffness of 1 - cap,
         # Abaqus' DMAX): with damage at exactly 1 a node inside a broken band floats and
         # the plane-stress e33 of a broken cell drifts (T_33 = 0 for any e33), so Newton's
-        # updates there are unbounded (design.md section 3).
+        # updates there are unbounded.
         self.T = model.stress(self.H, dmg_t)
         dw = ufl.TestFunction(self.W)
         dH = ufl.derivative(self.H, self.w, dw)
