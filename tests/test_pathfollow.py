@@ -192,7 +192,9 @@ def test_the_critical_mode_is_the_tangent_s_eigenpair_nearest_zero():
     p.free_history()
     mode = s.critical_mode(iterations=200)
     assert mode is not None
-    K = s.A.convert("dense", PETSc.Mat()).getDenseArray()
+    dense = s.A.convert("dense", PETSc.Mat())
+    K = dense.getDenseArray().copy()  # a view of PETSc's memory, freed with the Mat
+    dense.destroy()
     free = np.setdiff1d(np.arange(K.shape[0]), s._bc_rows)
     root = np.sqrt(np.abs(np.diag(K)[free]))
     Ks = K[np.ix_(free, free)] / np.outer(root, root)
