@@ -312,9 +312,10 @@ def estimated_cells(s: dict) -> float:
     their sizes, the grading between them left out (the shipped scenes have 1.1-2.1x
     this many)."""
     g, m = s["geometry"], s["mesh"]
-    band = g["width"] * m["band_height"] / (m["band_size"] * (m["band_cell_length"]
-                                                               or m["band_size"]))
-    far = g["width"] * (g["height"] - m["band_height"]) / m["far_size"] ** 2
+    # ratios first: a product of two sizes near the smallest float underflows to 0
+    band = (g["width"] / m["band_size"]) * (m["band_height"] / (m["band_cell_length"]
+                                                                 or m["band_size"]))
+    far = (g["width"] / m["far_size"]) * ((g["height"] - m["band_height"]) / m["far_size"])
     return 2.0 * (band + far)
 
 

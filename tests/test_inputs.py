@@ -163,6 +163,8 @@ NUMBERS = [
     ("model.strain={a = 1}", "model.strain", "string"),
     ("geometry.width=1e3", "geometry.width", "(0, 10]"),
     ("mesh.band_size=1e-5", "mesh.max_cells", "cells"),
+    # hypothesis' find: band_size x band_cell_length underflowed to 0 in the estimate
+    ("mesh.band_cell_length=5e-324", "mesh.max_cells", "cells"),
 ]
 
 
