@@ -135,12 +135,9 @@ def test_dissipation_control_follows_the_bar_s_snap_back_exactly(measure):
     st.destroy()
 
 
-def test_the_release_kept_per_state_is_the_one_assembled_there():
-    """BorderedNewton.released() keeps D for the state it was assembled at: after a
-    dissipation step, after a change of the state and after a change of the history
-    bounds it equals a fresh assembly of the release form (a stale value would steer a
-    step to the wrong release)."""
-    model = _bar_model()
+def _bar_past_onset(model):
+    """The bar strip (band in the middle row) loaded elastically to just below its onset,
+    then opened just past it (small strain): (strip, its exact path, the axial law)."""
     law = model.params.yarn_axial_damage
     kappa0 = law.eps_N0 + 1e-4
     st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(4 * H, 5 * H),
@@ -148,6 +145,15 @@ def test_the_release_kept_per_state_is_the_one_assembled_there():
     exact = _ExactBar(model, "small", kappa0)
     assert st.follow([0.999 * L * (exact.stretch(kappa0) - 1)]).converged
     assert st.follow([H * (kappa0 + 1e-6)], mode="opening").converged
+    return st, exact, law
+
+
+def test_the_release_kept_per_state_is_the_one_assembled_there():
+    """BorderedNewton.released() keeps D for the state it was assembled at: after a
+    dissipation step, after a change of the state and after a change of the history
+    bounds it equals a fresh assembly of the release form (a stale value would steer a
+    step to the wrong release)."""
+    st, exact, law = _bar_past_onset(_bar_model())
     s, p = st.solver, st.problem
 
     def fresh():
@@ -179,13 +185,7 @@ def test_the_critical_mode_is_the_tangent_s_eigenpair_nearest_zero():
     model = TriadComposite(dataclasses.replace(bar.params,
                                                volume_fraction=VolumeFraction(0.2, 0.8)),
                            bar.triads, bar.effects, plane=True)
-    law = model.params.yarn_axial_damage
-    kappa0 = law.eps_N0 + 1e-4
-    st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(4 * H, 5 * H),
-               scheme="implicit", kappa0=[kappa0], release=True)
-    exact = _ExactBar(model, "small", kappa0)
-    assert st.follow([0.999 * L * (exact.stretch(kappa0) - 1)]).converged
-    assert st.follow([H * (kappa0 + 1e-6)], mode="opening").converged
+    st, exact, law = _bar_past_onset(model)
     dtau = 0.05 * H * WIDTH * exact.E * law.eps_N0 ** 2
     assert st.follow([dtau] * 3, mode="dissipation").converged
     s, p = st.solver, st.problem
