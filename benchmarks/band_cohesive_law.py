@@ -13,7 +13,8 @@ band on the opening) for bands h_ref / 1, 2, 4, 8, 16:
   holds (the undamaged branch is what the cells beside a finer band carry instead).
 
 It prints, per band, h x the work to rupture, the peak traction and the cohesive
-openings at which 50%, 90% and 99% of that work are done (one JSON line each), and
+openings at which 50%, 90% and 99% of that work are done (one JSON line each; a last
+line holds the settings and where the run was made), and
 with ``--plot FILE`` draws t against w_c. The energy is the band's design target
 (a test checks it within 5%); the openings show whether the law's shape is kept.
 
@@ -33,6 +34,7 @@ import numpy as np
 
 from fenics_triad import material_point as mp
 from fenics_triad.constitutive import Effects, TriadComposite
+from fenics_triad.output import run_info
 from fenics_triad.parameters import Parameters
 
 RATIOS = (1.0, 0.5, 0.25, 0.125, 0.0625)
@@ -85,6 +87,8 @@ def main() -> None:
         return
     for row in rows:
         print(json.dumps({k: v for k, v in row.items() if not isinstance(v, np.ndarray)}))
+    print(json.dumps(dict(run=run_info(MPI.COMM_WORLD), band_start=a.band_start,
+                          geometric_stage=not a.no_geometric_stage, h_ref_m=a.h_ref)))
     if a.plot:
         import matplotlib as mpl
 

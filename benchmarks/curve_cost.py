@@ -22,6 +22,7 @@ from pathlib import Path
 from mpi4py import MPI
 
 from fenics_triad.gaptest import run_scene
+from fenics_triad.output import run_info
 from fenics_triad.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,7 +66,7 @@ def main(argv=None):
         result["schemes"] = {name: _run(scene_file, over, root / name, comm)
                              for name, over in SCHEMES.items()}
     if comm.rank == 0:
-        print(json.dumps(result))
+        print(json.dumps(dict(result, run=run_info(comm))))
     if tmp is not None:
         comm.Barrier()
         if comm.rank == 0:

@@ -27,6 +27,7 @@ from dolfinx.fem import petsc as fem_petsc
 from fenics_triad import compat
 from fenics_triad.gaptest import GapTest
 from fenics_triad.kinematics import deformation_gradient
+from fenics_triad.output import run_info
 from fenics_triad.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,7 +108,7 @@ def main(argv=None):
                build_s_neo_hookean=t_build_nh, peak_rss_MiB=peak / 1024,
                scene=str(a.scene))
     if comm.rank == 0:
-        print(json.dumps(out))
+        print(json.dumps(dict(out, run=run_info(comm))))
     gt.solver.destroy()
 
 

@@ -21,6 +21,7 @@ from ufl.corealg.traversal import unique_pre_traversal
 
 from fenics_triad import compat
 from fenics_triad.gaptest import GapTest
+from fenics_triad.output import run_info
 from fenics_triad.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,7 +52,7 @@ def main(argv=None):
                              n_history=gt.model.n_history)
             gt.solver.destroy()
     if comm.rank == 0:
-        print(json.dumps(dict(scene=scene_file, effect_sets=out), indent=1))
+        print(json.dumps(dict(scene=scene_file, effect_sets=out, run=run_info(comm)), indent=1))
 
 
 if __name__ == "__main__":

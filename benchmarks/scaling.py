@@ -21,6 +21,7 @@ from mpi4py import MPI
 import numpy as np
 
 from fenics_triad.gaptest import GapTest
+from fenics_triad.output import run_info
 from fenics_triad.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,7 +55,8 @@ def main(argv=None):
         s = np.log([r["seconds_per_iteration"] for r in rows])
         exponent = float(np.polyfit(d, s, 1)[0])
     if comm.rank == 0:
-        print(json.dumps(dict(ranks=comm.size, sizes=rows, growth_exponent=exponent)))
+        print(json.dumps(dict(ranks=comm.size, sizes=rows, growth_exponent=exponent,
+                         run=run_info(comm))))
 
 
 if __name__ == "__main__":

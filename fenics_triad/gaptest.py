@@ -34,6 +34,7 @@ from .output import (
     completed_summary,
     non_finite,
     prepare_directory,
+    run_info,
     signals_deferred,
 )
 from .parameters import load_parameters
@@ -529,6 +530,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                 writer.fields(float(state["step"]))
             result = summary(completed, reason)
             result["stop_mode"] = None if stop_mode is None else dataclasses.asdict(stop_mode)
+            result["run"] = run_info(comm)
             bad = non_finite({k: result[k] for k in RESULT_FIGURES})
             if bad:  # an overflow is never a result
                 result.update(completed=False, stop_reason=f"non-finite result ({bad})")

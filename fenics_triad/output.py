@@ -23,7 +23,7 @@ from . import compat
 from .errors import InputError
 
 __all__ = ["CURVE_COLUMNS", "DirectoryLock", "ResultWriter", "completed_summary", "non_finite",
-           "prepare_directory", "signals_deferred", "strict_json"]
+           "prepare_directory", "run_info", "signals_deferred", "strict_json"]
 
 CURVE_COLUMNS = [
     "step", "phase", "control", "displacement_m", "force_N", "crack_opening_m",
@@ -101,6 +101,32 @@ class DirectoryLock:
             _HELD.pop(self._key, None)
             self.fh.close()  # closing drops the flock
             self.fh = None
+
+
+def run_info(comm) -> dict:
+    """Where and when a result was computed: the UTC date, the operating system, the
+    processor, its cores, the MPI ranks and the versions that made it. Result tables
+    name the machine and the date of their runs from this."""
+    import datetime as dt
+    import os
+    import platform
+
+    import dolfinx
+
+    from . import __version__
+
+    cpu = platform.processor() or platform.machine()
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    system = platform.system()
+    with contextlib.suppress(OSError):
+        system = "Debian " + Path("/etc/debian_version").read_text().strip()
+    return dict(date_utc=dt.datetime.now(dt.UTC).strftime("%Y-%m-%d"),
+                system=system, cpu=cpu, cores=os.cpu_count(), ranks=comm.size,
+                dolfinx=dolfinx.__version__, fenics_triad=__version__)
 
 
 def non_finite(data: dict) -> str:
