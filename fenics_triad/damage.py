@@ -16,7 +16,7 @@ the stress and dissipate more the finer the band. r = 1 gives the paper's law ex
 What this does not keep: the energy E eps0^2 / 2 stored up to the onset is dissipated
 too when damage completes, and it scales with h. For Table I's steep laws it is most of
 the total (matrix 96%, yarn axial 83%, yarn transverse 52%), so the band's dissipation
-per crack area falls as the band is refined (README, crack band). With ``total``
+per crack area falls as the band is refined (docs/model.md, crack band). With ``total``
 (the second way; the default of TriadComposite and of the scene key
 model.band_energy) the branch is stretched by 1/rho instead (:func:`band_stretch`),
 which keeps the whole dissipation.
@@ -26,7 +26,7 @@ maps that stress and its energies are under it (:class:`GeometricStage`).
 
 ``start``: the strain from which a law's branch is mapped, its onset eps0 by default. A
 composite's laws start at different strains, so mapping each from its own onset moves the
-composite's peak (a fine band's crack row peaks higher, README). Mapping each from its
+composite's peak (a fine band's crack row peaks higher). Mapping each from its
 strain at the calibrated composite's peak (``model.band_start = "peak"``) leaves the
 point's law up to its peak as calibrated, as Bazant and Oh's band does with one law; the
 branch after it keeps the whole dissipation (:func:`start_energy_ratio`).
@@ -34,7 +34,7 @@ branch after it keeps the whole dissipation (:func:`start_energy_ratio`).
 At finite strain a law can be stretched along the opening instead, h (lambda - 1) across
 a band of height h (``measure`` names the strain measure; :func:`band_strain`): along
 its own Hencky strain, a band of h_ref/16 opens by metres before its laws end, where the
-calibrated band opens by millimetres (README, crack band).
+calibrated band opens by millimetres (docs/model.md, crack band).
 """
 
 from __future__ import annotations
@@ -42,6 +42,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 import ufl
@@ -79,9 +81,26 @@ def max_principal_strain(H, plane: bool = True):
     return ufl.max_value(e1, 0.0)
 
 
-def _linear_ramp(eps, eps0: float, eps1: float):
+class _Ops(NamedTuple):
+    """The operations a damage law is written with: UFL's for the forms, numpy's for the
+    band's calibration integrals, so each law is written once."""
+
+    where: Callable
+    le: Callable
+    lt: Callable
+    ge: Callable
+    maximum: Callable
+    exp: Callable
+
+
+UFL_OPS = _Ops(ufl.conditional, ufl.le, ufl.lt, ufl.ge, ufl.max_value, ufl.exp)
+NUMPY_OPS = _Ops(np.where, np.less_equal, np.less, np.greater_equal, np.maximum, np.exp)
+
+
+def _linear_ramp(eps, eps0: float, eps1: float, ops: _Ops = UFL_OPS):
+    # eqs. (15) and (20): linear from eps0 to eps1
     t = (eps - eps0) / (eps1 - eps0)
-    return ufl.conditional(ufl.le(eps, eps0), 0.0, ufl.conditional(ufl.ge(eps, eps1), 1.0, t))
+    return ops.where(ops.le(eps, eps0), 0.0, ops.where(ops.ge(eps, eps1), 1.0, t))
 
 
 def band_stretch(r, beta: float = 0.0):
@@ -227,13 +246,20 @@ def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0, total: bool = False,
                     _linear if stage is None else stage.stress)
 
 
-def _axial(e, law: YarnAxialDamage):
-    es = ufl.max_value(e, law.eps_N0)  # keeps the inactive branches finite
+def _axial(e, law: YarnAxialDamage, ops: _Ops = UFL_OPS):
+    # eq. (19): the drop to eps_N1, then the exponential tail
+    es = ops.maximum(e, law.eps_N0)  # keeps the inactive branches finite
     stage2 = (1 + law.R_drop) * (1 - law.eps_N0 / es)
-    stage3 = 1 - law.R_1 / es * ufl.exp(-law.R_2 * (es - law.eps_N0) ** law.q)
-    return ufl.conditional(
-        ufl.le(e, law.eps_N0), 0.0, ufl.conditional(ufl.lt(e, law.eps_N1), stage2, stage3)
-    )
+    stage3 = 1 - law.R_1 / es * ops.exp(-law.R_2 * (es - law.eps_N0) ** law.q)
+    return ops.where(ops.le(e, law.eps_N0), 0.0, ops.where(ops.lt(e, law.eps_N1), stage2, stage3))
+
+
+def _omega(law, e, ops: _Ops = NUMPY_OPS):
+    """The damage of a law (Matrix, YarnAxialDamage or YarnTransverseDamage) at its
+    driving strain e, undamaged by the band (r = 1)."""
+    if isinstance(law, YarnAxialDamage):
+        return _axial(e, law, ops)
+    return _linear_ramp(e, law.damage_onset, law.damage_end, ops)
 
 
 def _ramp_energy(eps0: float, eps1: float) -> float:
@@ -259,15 +285,14 @@ def onset_energy_fraction(law, stage: GeometricStage | None = None, c: float = 1
         return beta / (1 + beta)
     if stage is not None:
         return _staged_onset_fraction(law, stage)
-    if isinstance(law, Matrix):
-        eps0, post = law.eps_mc, _ramp_energy(law.eps_mc, law.eps_mf)
-    elif isinstance(law, YarnTransverseDamage):
-        eps0, post = law.eps_T0, _ramp_energy(law.eps_T0, law.eps_Tc)
-    else:
-        eps0, d1 = law.eps_N0, law.eps_N1 - law.eps_N0
-        x = np.linspace(d1, max(2 * d1, (60 / law.R_2) ** (1 / law.q)), 200001)
-        tail = np.exp(-law.R_2 * x**law.q)
-        post = eps0 * d1 - law.R_drop * d1**2 / 2 + law.R_1 * float(
+    eps0 = law.damage_onset
+    if not isinstance(law, YarnAxialDamage):
+        post = _ramp_energy(eps0, law.damage_end)
+    else:  # the drop's area in closed form, the tail's by the trapezoid rule
+        d1 = law.eps_N1 - law.eps_N0
+        x = np.linspace(d1, law.damage_end - eps0, 200001)
+        tail = (1 - _axial(eps0 + x, law, NUMPY_OPS)) * (eps0 + x)
+        post = eps0 * d1 - law.R_drop * d1**2 / 2 + float(
             np.sum(0.5 * (tail[1:] + tail[:-1]) * np.diff(x)))
     return 0.5 * eps0**2 / (0.5 * eps0**2 + post)
 
@@ -279,9 +304,10 @@ def _staged_onset_fraction(law: YarnAxialDamage, stage: GeometricStage) -> float
     a = (1 - k) * stage.eps_sw
     onset = 0.5 * k * sw**2 + 0.5 * ((e0 - a) ** 2 - (sw - a) ** 2)
     e2 = np.linspace(e0, e1, 20001)
-    drop = (1 - (1 + law.R_drop) * (1 - e0 / e2)) * stage.stress(e2)
-    x = np.linspace(e1 - e0, max(2 * (e1 - e0), (60 / law.R_2) ** (1 / law.q)), 200001)
-    tail = law.R_1 * np.exp(-law.R_2 * x**law.q) * stage.stress(e0 + x) / (e0 + x)
+    e2[-1] = np.nextafter(e1, e0)  # the drop's branch up to eps_N1, not the tail's
+    drop = (1 - _axial(e2, law, NUMPY_OPS)) * stage.stress(e2)
+    x = np.linspace(e1 - e0, law.damage_end - e0, 200001)
+    tail = (1 - _axial(e0 + x, law, NUMPY_OPS)) * stage.stress(e0 + x)
     post = sum(float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(g)))
                for f, g in ((drop, e2), (tail, x)))
     return onset / (onset + post)
@@ -292,27 +318,11 @@ def _beta(law, stage: GeometricStage | None = None) -> float:
     return f / (1 - f)
 
 
-def _onset(law) -> float:
-    return law.eps_mc if isinstance(law, Matrix) else (
-        law.eps_T0 if isinstance(law, YarnTransverseDamage) else law.eps_N0)
-
-
 def _start(law, start, total: bool, stage=None):
     # (start, beta) of a matrix or axial law: its onset's closed forms unless it starts later
-    if start is None or start <= _onset(law):
-        return _onset(law), (_beta(law, stage) if total else 0.0)
+    if start is None or start <= law.damage_onset:
+        return law.damage_onset, (_beta(law, stage) if total else 0.0)
     return float(start), (start_energy_ratio(law, start, stage) if total else 0.0)
-
-
-def _omega_numeric(law, e):
-    if isinstance(law, Matrix):
-        return np.clip((e - law.eps_mc) / (law.eps_mf - law.eps_mc), 0.0, 1.0)
-    if isinstance(law, YarnTransverseDamage):
-        return np.clip((e - law.eps_T0) / (law.eps_Tc - law.eps_T0), 0.0, 1.0)
-    es = np.maximum(e, law.eps_N0)
-    stage2 = (1 + law.R_drop) * (1 - law.eps_N0 / es)
-    stage3 = 1 - law.R_1 / es * np.exp(-law.R_2 * (es - law.eps_N0) ** law.q)
-    return np.where(e <= law.eps_N0, 0.0, np.where(e < law.eps_N1, stage2, stage3))
 
 
 @functools.cache
@@ -325,12 +335,7 @@ def start_energy_ratio(law, start: float, stage: GeometricStage | None = None,
     0 when the law is broken by ``start``: it has nothing left to stretch, and its energy
     scales with the band (h / h_ref of it).
     """
-    if isinstance(law, Matrix):
-        end = law.eps_mf
-    elif isinstance(law, YarnTransverseDamage):
-        end = law.eps_Tc
-    else:  # the stage-3 tail, to where exp(-R_2 x^q) < e^-60
-        end = law.eps_N0 + max(2 * (law.eps_N1 - law.eps_N0), (60 / law.R_2) ** (1 / law.q))
+    end = law.damage_end
     if not start < end:
         return 0.0
 
@@ -343,7 +348,7 @@ def start_energy_ratio(law, start: float, stage: GeometricStage | None = None,
 
     def area(a, b):
         e = np.linspace(a, b, 200001)
-        f = (1 - _omega_numeric(law, e)) * s(e)
+        f = (1 - _omega(law, e)) * s(e)
         return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(e)))
     return area(0.0, start) / area(start, end)
 

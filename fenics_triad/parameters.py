@@ -83,6 +83,16 @@ class Matrix(Isotropic):
     eps_mc: float = 0.698
     eps_mf: float = 0.728
 
+    @property
+    def damage_onset(self) -> float:
+        """Where eq. (15)'s damage starts (eps_mc)."""
+        return self.eps_mc
+
+    @property
+    def damage_end(self) -> float:
+        """Where it is complete (eps_mf)."""
+        return self.eps_mf
+
     def __post_init__(self):
         self._check("matrix")
         if not 0.0 <= self.eps_mc < self.eps_mf:
@@ -160,6 +170,17 @@ class YarnAxialDamage:
     R_2: float = 2.0e5
     q: float = 4.25
 
+    @property
+    def damage_onset(self) -> float:
+        """Where eq. (19)'s damage starts (eps_N0)."""
+        return self.eps_N0
+
+    @property
+    def damage_end(self) -> float:
+        """Where the stage-3 tail has fallen below e^-60 of R_1 (the law never ends)."""
+        tail = (60 / self.R_2) ** (1 / self.q) if self.R_2 > 0 else math.inf
+        return self.eps_N0 + max(2 * (self.eps_N1 - self.eps_N0), tail)
+
     def __post_init__(self):
         _positive("yarn_axial_damage", eps_N0=self.eps_N0, R_1=self.R_1, q=self.q)
         if not self.eps_N0 < self.eps_N1:
@@ -177,6 +198,16 @@ class YarnTransverseDamage:
 
     eps_T0: float = 0.1890
     eps_Tc: float = 0.3305
+
+    @property
+    def damage_onset(self) -> float:
+        """Where eq. (20)'s damage starts (eps_T0)."""
+        return self.eps_T0
+
+    @property
+    def damage_end(self) -> float:
+        """Where it is complete (eps_Tc)."""
+        return self.eps_Tc
 
     def __post_init__(self):
         if not 0.0 <= self.eps_T0 < self.eps_Tc:
