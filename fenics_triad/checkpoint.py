@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .record import EnergyBook, RunState
 
 __all__ = ["read", "restore", "write", "write_scene"]
 
@@ -38,16 +39,15 @@ def write_scene(out: Path, scene: dict, comm) -> None:
     comm.Barrier()
 
 
-def write(out: Path, gt, state: dict, energy: dict, saved: dict, cells: dict) -> None:
-    p, s = gt.problem, gt.solver
-    arrays = dict(w=p.w.x.array, lam=np.array(s.lam), sigma_scale=np.array(
-        float(gt.sigma_scale.value)), ranks=np.array(gt.comm.size), midpoints=_midpoints(gt))
-    if p.has_history:
-        arrays.update(kappa_old=p.kappa_old.x.array, kappa_prev=p.kappa_prev.x.array,
-                      kappa_trial=p.kappa_trial.x.array)
-    arrays.update({f"saved_{k}": v for k, v in saved.items()})
-    arrays.update({f"cells_{k}": v for k, v in cells.items()})
-    meta = json.dumps(dict(state=state, energy=energy))
+def write(out: Path, gt, run) -> None:
+    """This rank's checkpoint of a run (a :class:`~fenics_triad.gaptest.GapTestRun`):
+    the problem's state arrays, the grip, the side load's scale, and the run's record
+    and arrays."""
+    arrays = dict(gt.problem.state_arrays(), lam=np.array(gt.solver.lam),
+                  sigma_scale=np.array(float(gt.sigma_scale.value)),
+                  ranks=np.array(gt.comm.size), midpoints=_midpoints(gt))
+    arrays.update(run.checkpoint_arrays())
+    meta = json.dumps(run.checkpoint_meta())
     path = _dir(out) / f"rank{gt.comm.rank}.npz"
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, meta=np.array(meta), **arrays)
@@ -86,10 +86,12 @@ def read(out: Path, scene: dict, comm) -> dict:
         missing = [k for k in _REQUIRED if k not in data]
         if missing or not isinstance(saved_scene, dict):
             raise ValueError(f"missing {missing or 'scene'}")
-        json.loads(str(data["meta"]))
+        meta = json.loads(str(data["meta"]))
+        RunState.from_dict(meta["state"])  # a record this version can go on with
+        EnergyBook.from_dict(meta["energy"])
     except FileNotFoundError as e:
         error = InputError("--restart", f"no checkpoint ({e.filename} is missing)", str(out))
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
+    except (OSError, ValueError, TypeError, EOFError, KeyError, zipfile.BadZipFile) as e:
         error = InputError("--restart", f"damaged checkpoint ({type(e).__name__}: "
                            f"{str(e)[:80]})", str(path))
     if error is None and int(data["ranks"]) != comm.size:
@@ -104,7 +106,9 @@ def read(out: Path, scene: dict, comm) -> dict:
     return data
 
 
-def restore(data: dict, gt, state: dict, energy: dict, saved: dict, cells: dict) -> None:
+def restore(data: dict, gt, run) -> None:
+    """Set the problem, the grip, the side load and the run from a checkpoint read by
+    :func:`read` (InputError on every rank if it does not fit this mesh partition)."""
     p, s = gt.problem, gt.solver
     # the same cells in the same local order on every rank (equal sizes alone would let
     # another partition through)
@@ -118,18 +122,8 @@ def restore(data: dict, gt, state: dict, energy: dict, saved: dict, cells: dict)
     _collective(gt.comm, None if same else InputError(
         "--restart", f"the checkpoint's mesh partition differs on rank {gt.comm.rank}",
         None))
-    p.w.x.array[:] = data["w"]
+    run.restore(json.loads(str(data["meta"])),
+                {k: v for k, v in data.items() if k.startswith(("saved_", "cells_"))})
+    p.set_state_arrays({k: data[k] for k in p.state_arrays()})
     s.lam = float(data["lam"])
     gt.sigma_scale.value = float(data["sigma_scale"])
-    if p.has_history:
-        p.kappa_old.x.array[:] = data["kappa_old"]
-        p.kappa_prev.x.array[:] = data["kappa_prev"]
-        p.kappa_trial.x.array[:] = data["kappa_trial"]
-    for k, v in data.items():
-        if k.startswith("saved_"):
-            saved[k[len("saved_"):]] = v
-        elif k.startswith("cells_"):
-            cells[k[len("cells_"):]] = v
-    meta = json.loads(str(data["meta"]))
-    state.update(meta["state"])
-    energy.update(meta["energy"])

@@ -40,9 +40,10 @@ from .output import (
 from .parameters import load_parameters
 from .pathfollow import DissipationPath, PathSettings
 from .problem import TriadProblem, cell_widths, crack_band_ratio
+from .record import EnergyBook, RunState
 from .solver import BorderedNewton
 
-__all__ = ["GapTest", "run_scene"]
+__all__ = ["GapTest", "GapTestRun", "run_scene"]
 
 log = logging.getLogger(__name__)
 
@@ -286,219 +287,16 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     gt = GapTest(scene, comm, triads=triads)
     lock = DirectoryLock(out, comm)
     out = prepare_directory(out_dir, comm, keep=restart)
+    run = GapTestRun(gt, out, wall0, progress=progress, checkpoint_data=ckpt)
     p, s = gt.problem, gt.solver
-    sol, load = scene["solver"], scene["loading"]
-    H0 = scene["geometry"]["thickness"]
-    C0 = scene["geometry"]["notch_length"]
-    state = dict(step=0, work=0.0, work_path=0.0, lam_max=0.0, P_max=0.0, W_Pmax=0.0,
-                 P_prev=0.0, lam_prev=0.0, n_newton=0, cuts=0,
-                 P_d=None, first_matrix=None, first_rupture=None, step_Pmax=None,
-                 ramp_done=0, tau=None, dtau=None, dtau_prev=None, opening_steps=0,
-                 mode=None, grip_tail_step=None, coarse_omega=[0.0, 0.0],
-                 hold_passes=False,
-                 wall_s=0.0, factorisations=0)  # the last two: of the runs before a restart
-    saved = {}  # the previous step's state, to write the fields at P_max
-    # energy on the converged path (see commit): external work of grip and clips, stored
-    # energy, dissipation
-    psi_cells = p.secant_energy_cells()
-    potential = gt.model.has_potential
-    energy = dict(external=0.0, dissipated=0.0, stored=p.stored_energy(psi_cells) * H0,
-                  side_force=0.0, travel=0.0, P_eq=0.0, released_in_jumps=0.0, jumps=0,
-                  least_jump_release=math.inf)
-    # per owned cell (J), the matrix's and the yarns': the secant energy and what damage
-    # released of it
-    cells = {} if not p.has_history else dict(stored=psi_cells * H0,
-                                               dissipated=np.zeros_like(psi_cells))
-    if ckpt is not None:
-        checkpoint.restore(ckpt, gt, state, energy, saved, cells)
-        wall0 -= state["wall_s"]  # wall time and factorisations count over every run
-    else:
-        checkpoint.write_scene(out, scene, comm)
-    factorised_before = state["factorisations"]
-    writer = ResultWriter(out, p, scene["output"]["fields"], scene["output"]["fields_every"],
-                          continue_at=state["step"] if ckpt is not None else None)
-    regions = _Regions(gt.mesh, scene["mesh"], H0, C0 / 2)
-    if cells:
-        writer.add_cell_field("dissipated_energy_J_m3",
-                              lambda: cells["dissipated"].sum(axis=1) / regions.volume)
-    sxx = load["sigma_xx"]
-    rows = []
-
-    def save_checkpoint(arrays=None):
-        saved.update(arrays or {})
-        checkpoint.write(out, gt, state, energy, saved, cells)
-
-    def stored(w=None, kappa=None):
-        """Secant energy (J) per owned cell at state w and history kappa (None: the
-        current ones); None for an elastic model without a potential."""
-        keep = []
-        for arr, value in ((p.w.x.array, w), (p.kappa_trial.x.array if p.has_history
-                                              else None, kappa)):
-            if value is not None:
-                keep.append((arr, arr.copy()))
-                arr[:] = value
-        psi = p.secant_energy_cells()
-        for arr, old in keep:
-            arr[:] = old
-        return None if psi is None else psi * H0
-
-    def total(c):
-        return comm.allreduce(float(c.sum()), op=MPI.SUM)
-
-    def commit(phase, res, err, cuts, passes=0, jump=False, unsettled=False, control=None,
-               resolved=False):
-        # energy along the converged path, each term by the trapezoid rule between steps
-        # n and n+1: external work from the equilibrium reactions; dissipation
-        # int Y d(omega) from the release Y(u) . (omega_n+1 - omega_n) at both ends,
-        # which is psi(u, kappa_n) - psi(u, kappa_n+1) since psi is linear in omega.
-        # An unstable jump has no path between its ends: it dissipates what it releases,
-        # W_ext - delta psi, which must not be negative (counted apart); per cell, in
-        # proportion to what its ends release there
-        external_n = energy["external"]
-        P_eq = s.reaction() * H0
-        side_force, travel = float(gt.sigma_scale.value) * sxx * H0, gt.clip_travel()
-        energy["external"] += 0.5 * (energy["P_eq"] + P_eq) * (s.lam - state["lam_prev"]) \
-            + 0.5 * (energy["side_force"] + side_force) * (travel - energy["travel"])
-        energy.update(P_eq=P_eq, side_force=side_force, travel=travel)
-        kappa_n = p.kappa_old.x.array.copy() if p.has_history else None
-        w_n = saved["w"] if saved else np.zeros_like(p.w.x.array)
-        # passes that did not settle: the state is in equilibrium with the last pass's
-        # history, not with its own (committing that would start the next step far from
-        # equilibrium, where Newton inverts cells); the next step's passes go on from it
-        p.advance(equilibrium=unsettled)
-        psi_c = stored()
-        psi = total(psi_c) if potential else math.nan
-        if p.has_history:
-            ends_c = (cells["stored"] - stored(w=w_n), stored(kappa=kappa_n) - psi_c)
-            ends = (total(ends_c[0]), total(ends_c[1]))
-        if p.has_history and not jump and not resolved:
-            # the release at the step's two ends, psi(u, kappa_n) - psi(u, kappa_n+1) at u_n
-            # and at u_n+1; ends that disagree by more than 3x (measured at most 2.5x on
-            # resolved steps) mean the damage did not grow along the step but snapped at one
-            # end (the last of the ligament breaking at an end step, the predictor's error
-            # blind to it at the damage cap): a jump, whatever its step size. A release below
-            # 0.1% of the stored energy is left to the trapezoid (at the onset the external
-            # work's quadrature error is larger than it)
-            significant = abs(sum(ends)) > 2e-3 * max(energy["stored"], psi)
-            jump = significant and abs(ends[1] - ends[0]) > 0.5 * abs(sum(ends))
-        if jump:
-            released = energy["external"] - external_n - (psi - energy["stored"])
-            energy["dissipated"] += released
-            energy["released_in_jumps"] += released
-            energy["least_jump_release"] = min(energy["least_jump_release"], released)
-            energy["jumps"] += 1
-        elif p.has_history:
-            energy["dissipated"] += 0.5 * sum(ends) if potential else math.nan
-        if p.has_history:
-            # per cell: the trapezoid; a jump's release in proportion to its ends' there.
-            # Without a potential the secant energy's release (no balance to close)
-            release = 0.5 * (ends_c[0] + ends_c[1])
-            if jump and potential:
-                share = np.maximum(release, 0.0)
-                release = released * share / max(total(share), 1e-300)
-            cells["dissipated"] += release
-        energy["stored"] = psi
-        if cells:
-            cells["stored"] = psi_c
-        state["step"] += 1
-        P = s.reaction() * H0
-        dlam = s.lam - state["lam_prev"]
-        state["work_path"] += 0.5 * (P + state["P_prev"]) * dlam
-        # eq. (1) as a displacement-controlled machine records it: a snap-back of the
-        # computed path is a vertical drop at the largest grip travel so far, so only
-        # travel beyond it does work (the force then on the branch below)
-        if s.lam > state["lam_max"]:
-            if state["lam_prev"] >= state["lam_max"]:
-                state["work"] += 0.5 * (P + state["P_prev"]) * dlam
-            else:
-                state["work"] += P * (s.lam - state["lam_max"])
-            state["lam_max"] = s.lam
-        om = oy = 0.0
-        dmg = None
-        if p.has_history:
-            dmg = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gt.model.triads))
-            om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
-            oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
-            if gt.coarse is not None:
-                _watch_coarse_cells(gt, dmg, state)
-        tips = regions.crack_tips(dmg) if p.has_history else (0.0, 0.0)
-        row = dict(step=state["step"], phase=phase, control=control or state["mode"] or "grip",
-                   displacement_m=s.lam, force_N=P, crack_left_m=tips[0], crack_right_m=tips[1],
-                   crack_opening_m=gt.notch_opening(), sigma_xx_Pa=float(gt.sigma_scale.value)
-                   * load["sigma_xx"], newton_iterations=res.iterations, cuts=cuts,
-                   max_omega_matrix=om, max_omega_yarn=oy, work_J=state["work"],
-                   work_path_J=state["work_path"],
-                   external_work_J=energy["external"], stored_energy_J=energy["stored"],
-                   dissipated_J=energy["dissipated"], implex_error=err, staggers=passes,
-                   unstable_jump=int(jump),
-                   wall_s=time.perf_counter() - wall0)
-        state.update(wall_s=row["wall_s"], factorisations=factorised_before + s.n_factorisations)
-        rows.append(row)
-        writer.row(row)
-        n = state["step"]
-        stage = False
-        if om > 0 and state["first_matrix"] is None:
-            state["first_matrix"], stage = n, True
-        if oy >= 0.99 and state["first_rupture"] is None:
-            state["first_rupture"], stage = n, True
-        if state["P_d"] is None and om > 0 and P < state["P_prev"] and phase == "opening":
-            state["P_d"] = state["P_prev"]
-        if P > state["P_max"]:
-            state["P_max"], state["step_Pmax"], state["W_Pmax"] = P, n, state["work"]
-        elif state["step_Pmax"] == n - 1 and saved:
-            # the previous step was the peak so far: write its fields (a stage of Fig. 6/7)
-            w_now = p.w.x.array.copy()
-            k_now = p.kappa_old.x.array.copy() if p.has_history else None
-            p.w.x.array[:] = saved["w"]
-            if p.has_history:
-                p.kappa_old.x.array[:] = saved["kappa"]
-            writer.fields(float(n - 1))
-            p.w.x.array[:] = w_now
-            if p.has_history:
-                p.kappa_old.x.array[:] = k_now
-        saved["w"] = p.w.x.array.copy()
-        if p.has_history:
-            saved["kappa"] = p.kappa_old.x.array.copy()
-        if stage or n % writer.every == 0:
-            writer.fields(float(n))
-        state["P_prev"], state["lam_prev"] = P, s.lam
-        state["n_newton"] += res.iterations
-        if progress:
-            progress(row)
-        return P
-
-    def summary(completed, reason):
-        return dict(P_max_N=state["P_max"], P_d_N=state["P_d"],
-                    G_f_J_m2=state["work"] / (C0 * H0), W_J=state["work"],
-                    G_f_path_J_m2=state["work_path"] / (C0 * H0), W_path_J=state["work_path"],
-                    W_to_P_max_J=state["W_Pmax"], grip_travel_max_m=state["lam_max"],
-                    sigma_xx_Pa=load["sigma_xx"], completed=completed, stop_reason=reason,
-                    n_steps=state["step"], n_newton=state["n_newton"], n_dofs=gt.n_dofs,
-                    wall_s=time.perf_counter() - wall0, jit_s=gt.jit_s,
-                    n_factorisations=factorised_before + s.n_factorisations,
-                    step_P_max=state["step_Pmax"],
-                    step_first_matrix_damage=state["first_matrix"],
-                    step_first_yarn_rupture=state["first_rupture"], h_ref_m=gt.h_ref,
-                    scheme=sol["scheme"], control=sol["control"],
-                    strain=scene["model"]["strain"], external_work_J=energy["external"],
-                    stored_energy_J=energy["stored"], dissipated_J=energy["dissipated"],
-                    energy_balance_error=_balance(energy),
-                    energy_released_in_jumps_J=energy["released_in_jumps"],
-                    least_jump_release_J=(energy["least_jump_release"] if energy["jumps"]
-                                          else None),
-                    n_unstable_jumps=energy["jumps"],
-                    tail_under_grip_control_from_step=state["grip_tail_step"],
-                    max_omega_matrix_unregularised=state["coarse_omega"][0],
-                    max_omega_yarn_unregularised=state["coarse_omega"][1],
-                    **(regions.split(cells["dissipated"]) if cells else {}))
-
+    load = scene["loading"]
     completed, reason = False, ""
     stop_mode = None  # the tangent's critical mode where the solver stopped
     try:
         # phase 1: sigma_xx ramp, grips held
         if load["sigma_xx"]:
             n = load["ramp_steps"]
-            for i in range(state["ramp_done"] + 1, n + 1):
+            for i in range(run.state.ramp_done + 1, n + 1):
                 gt.sigma_scale.value = i / n
                 p.extrapolate(0.0)
                 res = s.solve(0.0, "grip")
@@ -507,38 +305,279 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                                         f"{load['sigma_xx']:.4g} Pa with the grips held "
                                         f"({res.reason} at {100 * i / n:.0f}% of the ramp)")
                 p.update()
-                commit("ramp", res, 0.0, 0)
-                state["ramp_done"] = i
-                save_checkpoint()
+                run.commit("ramp", res, 0.0, 0)
+                run.state.ramp_done = i
+                run.save_checkpoint()
         if gt.path_settings is not None:
-            reason = _dissipation_phase(gt, scene, commit, state, save_checkpoint, saved)
+            reason = _dissipation_phase(gt, run)
         else:
-            reason = _opening_phase(gt, scene, commit, state, save_checkpoint)
+            reason = _opening_phase(gt, run)
         completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
-        if max(state["coarse_omega"]) >= sol["damage_cap"]:
+        if max(run.state.coarse_omega) >= scene["solver"]["damage_cap"]:
             reason += "; cells wider than h_ref had ruptured (unregularised)"
-        stop_mode = _critical_mode(gt, saved)
+        stop_mode = _critical_mode(gt, run.saved)
         if stop_mode is not None:
             reason += f"; at the last converged step {stop_mode.describe()}"
     except KeyboardInterrupt:
         reason = "interrupted"
     finally:
         with signals_deferred():  # a second Ctrl-C or SIGTERM waits until the files close
-            if rows:
-                writer.fields(float(state["step"]))
-            result = summary(completed, reason)
-            result["stop_mode"] = None if stop_mode is None else dataclasses.asdict(stop_mode)
-            result["run"] = run_info(comm)
-            bad = non_finite({k: result[k] for k in RESULT_FIGURES})
-            if bad:  # an overflow is never a result
-                result.update(completed=False, stop_reason=f"non-finite result ({bad})")
-            writer.summary(result)
-            writer.close()
+            result = run.close(completed, reason, stop_mode)
             s.destroy()
             lock.release()
     return result
+
+
+class GapTestRun:
+    """One run of a gap test: its record (:class:`~fenics_triad.record.RunState`), the
+    energy booked along the converged path (:class:`~fenics_triad.record.EnergyBook`),
+    the per-cell secant energy and dissipation, the result files and the checkpoint.
+
+    :meth:`commit` books a converged step; :meth:`summary` gives the figures so far.
+    """
+
+    def __init__(self, gt: GapTest, out: Path, wall0: float, progress=None,
+                 checkpoint_data=None):
+        self.gt, self.out, self.progress = gt, out, progress
+        scene = gt.scene
+        self.H0 = scene["geometry"]["thickness"]
+        self.C0 = scene["geometry"]["notch_length"]
+        p = gt.problem
+        self.state = RunState()
+        #: the previous step's unknowns and history (the P_max frame, the predictor)
+        self.saved: dict[str, np.ndarray] = {}
+        psi_cells = p.secant_energy_cells()
+        self.energy = EnergyBook(stored=p.stored_energy(psi_cells) * self.H0)
+        # per owned cell (J), the matrix's and the yarns': the secant energy and what
+        # damage released of it
+        self.cells = {} if not p.has_history else dict(stored=psi_cells * self.H0,
+                                                        dissipated=np.zeros_like(psi_cells))
+        self.wall0 = wall0
+        if checkpoint_data is not None:
+            checkpoint.restore(checkpoint_data, gt, self)
+            self.wall0 -= self.state.wall_s  # wall time and factorisations over every run
+        else:
+            checkpoint.write_scene(out, scene, gt.comm)
+        self.factorised_before = self.state.factorisations
+        self.writer = ResultWriter(out, p, scene["output"]["fields"],
+                                   scene["output"]["fields_every"],
+                                   continue_at=self.state.step if checkpoint_data is not None
+                                   else None)
+        self.regions = _Regions(gt.mesh, scene["mesh"], self.H0, self.C0 / 2)
+        if self.cells:
+            self.writer.add_cell_field(
+                "dissipated_energy_J_m3",
+                lambda: self.cells["dissipated"].sum(axis=1) / self.regions.volume)
+        self.n_rows = 0
+
+    # -- checkpoints --------------------------------------------------------------------
+    def checkpoint_meta(self) -> dict:
+        return dict(state=self.state.as_dict(), energy=self.energy.as_dict())
+
+    def checkpoint_arrays(self) -> dict[str, np.ndarray]:
+        return {**{f"saved_{k}": v for k, v in self.saved.items()},
+                **{f"cells_{k}": v for k, v in self.cells.items()}}
+
+    def restore(self, meta: dict, arrays: dict) -> None:
+        """The record, energy and arrays of a checkpoint (:func:`checkpoint.restore`)."""
+        self.state = RunState.from_dict(meta["state"])
+        self.energy = EnergyBook.from_dict(meta["energy"])
+        for k, v in arrays.items():
+            if k.startswith("saved_"):
+                self.saved[k[len("saved_"):]] = v
+            elif k.startswith("cells_"):
+                self.cells[k[len("cells_"):]] = v
+
+    def save_checkpoint(self, arrays=None) -> None:
+        self.saved.update(arrays or {})
+        checkpoint.write(self.out, self.gt, self)
+
+    # -- energy -------------------------------------------------------------------------
+    def _stored(self, w=None, kappa=None):
+        """Secant energy (J) per owned cell at state w and history kappa (None: the
+        current ones); None for an elastic model without a potential."""
+        p = self.gt.problem
+        with p.temporarily(w=w, kappa_trial=kappa if p.has_history else None):
+            psi = p.secant_energy_cells()
+        return None if psi is None else psi * self.H0
+
+    def _total(self, c) -> float:
+        return self.gt.comm.allreduce(float(c.sum()), op=MPI.SUM)
+
+    def _book_energy(self, res_jump: bool, resolved: bool, unsettled: bool) -> bool:
+        """Advance the history and book the step's energy; return whether it was an
+        unstable jump.
+
+        Along the converged path, each term by the trapezoid rule between steps n and
+        n+1: external work from the equilibrium reactions; dissipation int Y d(omega)
+        from the release Y(u) . (omega_n+1 - omega_n) at both ends, which is
+        psi(u, kappa_n) - psi(u, kappa_n+1) since psi is linear in omega. An unstable
+        jump has no path between its ends: it dissipates what it releases,
+        W_ext - delta psi, which must not be negative (counted apart); per cell, in
+        proportion to what its ends release there.
+        """
+        gt, p, s, e = self.gt, self.gt.problem, self.gt.solver, self.energy
+        sxx = gt.scene["loading"]["sigma_xx"]
+        jump = res_jump
+        external_n = e.external
+        P_eq = s.reaction() * self.H0
+        side_force, travel = float(gt.sigma_scale.value) * sxx * self.H0, gt.clip_travel()
+        e.external += 0.5 * (e.P_eq + P_eq) * (s.lam - self.state.lam_prev) \
+            + 0.5 * (e.side_force + side_force) * (travel - e.travel)
+        e.P_eq, e.side_force, e.travel = P_eq, side_force, travel
+        kappa_n = p.kappa_old.x.array.copy() if p.has_history else None
+        w_n = self.saved["w"] if self.saved else np.zeros_like(p.w.x.array)
+        # passes that did not settle: the state is in equilibrium with the last pass's
+        # history, not with its own (committing that would start the next step far from
+        # equilibrium, where Newton inverts cells); the next step's passes go on from it
+        p.advance(equilibrium=unsettled)
+        psi_c = self._stored()
+        psi = self._total(psi_c) if gt.model.has_potential else math.nan
+        if p.has_history:
+            ends_c = (self.cells["stored"] - self._stored(w=w_n),
+                      self._stored(kappa=kappa_n) - psi_c)
+            ends = (self._total(ends_c[0]), self._total(ends_c[1]))
+        if p.has_history and not jump and not resolved:
+            # the release at the step's two ends, psi(u, kappa_n) - psi(u, kappa_n+1) at
+            # u_n and at u_n+1; ends that disagree by more than 3x mean the damage did not
+            # grow along the step but snapped at one end (the last of the ligament
+            # breaking at an end step, the predictor's error blind to it at the damage
+            # cap): a jump, whatever its step size. A release below 0.1% of the stored
+            # energy is left to the trapezoid (at the onset the external work's
+            # quadrature error is larger than it)
+            significant = abs(sum(ends)) > 2e-3 * max(e.stored, psi)
+            jump = significant and abs(ends[1] - ends[0]) > 0.5 * abs(sum(ends))
+        if jump:
+            released = e.external - external_n - (psi - e.stored)
+            e.dissipated += released
+            e.released_in_jumps += released
+            e.least_jump_release = min(e.least_jump_release, released)
+            e.jumps += 1
+        elif p.has_history:
+            e.dissipated += 0.5 * sum(ends) if gt.model.has_potential else math.nan
+        if p.has_history:
+            # per cell: the trapezoid; a jump's release in proportion to its ends' there.
+            # Without a potential the secant energy's release (no balance to close)
+            release = 0.5 * (ends_c[0] + ends_c[1])
+            if jump and gt.model.has_potential:
+                share = np.maximum(release, 0.0)
+                release = released * share / max(self._total(share), 1e-300)
+            self.cells["dissipated"] += release
+        e.stored = psi
+        if self.cells:
+            self.cells["stored"] = psi_c
+        return jump
+
+    # -- a converged step ---------------------------------------------------------------
+    def commit(self, phase, res, err, cuts, passes=0, jump=False, unsettled=False,
+               control=None, resolved=False) -> float:
+        """Book a converged step: energy, the curve's row, stages, fields; return its
+        force (N)."""
+        gt, p, s, st = self.gt, self.gt.problem, self.gt.solver, self.state
+        comm = gt.comm
+        jump = self._book_energy(jump, resolved, unsettled)
+        st.step += 1
+        P = s.reaction() * self.H0
+        dlam = s.lam - st.lam_prev
+        st.work_path += 0.5 * (P + st.P_prev) * dlam
+        # eq. (1) as a displacement-controlled machine records it: a snap-back of the
+        # computed path is a vertical drop at the largest grip travel so far, so only
+        # travel beyond it does work (the force then on the branch below)
+        if s.lam > st.lam_max:
+            if st.lam_prev >= st.lam_max:
+                st.work += 0.5 * (P + st.P_prev) * dlam
+            else:
+                st.work += P * (s.lam - st.lam_max)
+            st.lam_max = s.lam
+        om = oy = 0.0
+        dmg = None
+        if p.has_history:
+            dmg = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gt.model.triads))
+            om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
+            oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
+            if gt.coarse is not None:
+                _watch_coarse_cells(gt, dmg, st)
+        tips = self.regions.crack_tips(dmg) if p.has_history else (0.0, 0.0)
+        e = self.energy
+        row = dict(step=st.step, phase=phase, control=control or st.mode or "grip",
+                   displacement_m=s.lam, force_N=P, crack_left_m=tips[0],
+                   crack_right_m=tips[1], crack_opening_m=gt.notch_opening(),
+                   sigma_xx_Pa=float(gt.sigma_scale.value) * gt.scene["loading"]["sigma_xx"],
+                   newton_iterations=res.iterations, cuts=cuts, max_omega_matrix=om,
+                   max_omega_yarn=oy, work_J=st.work, work_path_J=st.work_path,
+                   external_work_J=e.external, stored_energy_J=e.stored,
+                   dissipated_J=e.dissipated, implex_error=err, staggers=passes,
+                   unstable_jump=int(jump), wall_s=time.perf_counter() - self.wall0)
+        st.wall_s = row["wall_s"]
+        st.factorisations = self.factorised_before + s.n_factorisations
+        self.n_rows += 1
+        self.writer.row(row)
+        n = st.step
+        stage = False
+        if om > 0 and st.first_matrix is None:
+            st.first_matrix, stage = n, True
+        if oy >= 0.99 and st.first_rupture is None:
+            st.first_rupture, stage = n, True
+        if st.P_d is None and om > 0 and P < st.P_prev and phase == "opening":
+            st.P_d = st.P_prev
+        if P > st.P_max:
+            st.P_max, st.step_Pmax, st.W_Pmax = P, n, st.work
+        elif st.step_Pmax == n - 1 and self.saved:
+            # the previous step was the peak so far: write its fields (a stage of Fig. 6/7)
+            with p.temporarily(w=self.saved["w"], kappa_old=self.saved.get("kappa")):
+                self.writer.fields(float(n - 1))
+        self.saved["w"] = p.w.x.array.copy()
+        if p.has_history:
+            self.saved["kappa"] = p.kappa_old.x.array.copy()
+        if stage or n % self.writer.every == 0:
+            self.writer.fields(float(n))
+        st.P_prev, st.lam_prev = P, s.lam
+        st.n_newton += res.iterations
+        if self.progress:
+            self.progress(row)
+        return P
+
+    # -- the result ---------------------------------------------------------------------
+    def summary(self, completed: bool, reason: str) -> dict:
+        gt, st, e, sol = self.gt, self.state, self.energy, self.gt.scene["solver"]
+        C0H0 = self.C0 * self.H0
+        return dict(P_max_N=st.P_max, P_d_N=st.P_d,
+                    G_f_J_m2=st.work / C0H0, W_J=st.work,
+                    G_f_path_J_m2=st.work_path / C0H0, W_path_J=st.work_path,
+                    W_to_P_max_J=st.W_Pmax, grip_travel_max_m=st.lam_max,
+                    sigma_xx_Pa=gt.scene["loading"]["sigma_xx"], completed=completed,
+                    stop_reason=reason, n_steps=st.step, n_newton=st.n_newton,
+                    n_dofs=gt.n_dofs, wall_s=time.perf_counter() - self.wall0, jit_s=gt.jit_s,
+                    n_factorisations=self.factorised_before + gt.solver.n_factorisations,
+                    step_P_max=st.step_Pmax, step_first_matrix_damage=st.first_matrix,
+                    step_first_yarn_rupture=st.first_rupture, h_ref_m=gt.h_ref,
+                    scheme=sol["scheme"], control=sol["control"],
+                    strain=gt.scene["model"]["strain"], external_work_J=e.external,
+                    stored_energy_J=e.stored, dissipated_J=e.dissipated,
+                    energy_balance_error=e.balance_error(),
+                    energy_released_in_jumps_J=e.released_in_jumps,
+                    least_jump_release_J=e.least_jump_release if e.jumps else None,
+                    n_unstable_jumps=e.jumps,
+                    tail_under_grip_control_from_step=st.grip_tail_step,
+                    max_omega_matrix_unregularised=st.coarse_omega[0],
+                    max_omega_yarn_unregularised=st.coarse_omega[1],
+                    **(self.regions.split(self.cells["dissipated"]) if self.cells else {}))
+
+    def close(self, completed: bool, reason: str, stop_mode=None) -> dict:
+        """Write the last frame and summary.json, close the files; return the summary."""
+        if self.n_rows:
+            self.writer.fields(float(self.state.step))
+        result = self.summary(completed, reason)
+        result["stop_mode"] = None if stop_mode is None else dataclasses.asdict(stop_mode)
+        result["run"] = run_info(self.gt.comm)
+        bad = non_finite({k: result[k] for k in RESULT_FIGURES})
+        if bad:  # an overflow is never a result
+            result.update(completed=False, stop_reason=f"non-finite result ({bad})")
+        self.writer.summary(result)
+        self.writer.close()
+        return result
 
 
 def _critical_mode(gt: GapTest, saved: dict):
@@ -547,9 +586,8 @@ def _critical_mode(gt: GapTest, saved: dict):
     p = gt.problem
     if p.scheme != "implicit" or not saved:
         return None
-    p.w.x.array[:] = saved["w"]
+    p.set_state_arrays(dict(w=saved["w"], kappa_old=saved.get("kappa")))
     if p.has_history:
-        p.kappa_old.x.array[:] = saved["kappa"]
         p.free_history()
     return gt.solver.critical_mode()
 
@@ -610,7 +648,7 @@ class _Regions:
 
 
 def _watch_coarse_cells(gt: GapTest, dmg, state) -> None:
-    """Largest matrix and yarn damage in cells wider than h_ref (state["coarse_omega"]);
+    """Largest matrix and yarn damage in cells wider than h_ref (state.coarse_omega);
     warn once when one ruptures there: the band cannot regularise it (r would exceed 1),
     so that crack dissipates what its cell size makes it, and its snap-back may stop the
     solve. ``dmg``: damage per local quadrature point, cell by cell."""
@@ -618,32 +656,13 @@ def _watch_coarse_cells(gt: GapTest, dmg, state) -> None:
     local = dmg.reshape(gt.coarse.size, -1, dmg.shape[1])[gt.coarse]
     worst = [comm.allreduce(float(v.max()) if v.size else 0.0, op=MPI.MAX)
              for v in (local[..., 0], local[..., 1:])]
-    before = state["coarse_omega"]
-    state["coarse_omega"] = [max(a, b) for a, b in zip(before, worst, strict=True)]
+    before = state.coarse_omega
+    state.coarse_omega = [max(a, b) for a, b in zip(before, worst, strict=True)]
     cap = gt.scene["solver"]["damage_cap"]
     if max(before) < cap <= max(worst):
         log.warning("damage reached the cap at step %d in cells wider than h_ref = %.3g m "
                     "(outside the crack band): not regularised; refine mesh.far_size or "
-                    "widen mesh.band_height", state["step"], gt.h_ref)
-
-
-def _balance(energy) -> float:
-    """|W_ext - (stored + dissipated)| / W_ext (NaN without a potential or work).
-
-    Unstable jumps close the balance by construction (they dissipate what they release),
-    so this is the error over the steps that follow the path.
-    """
-    ext = energy["external"]
-    if not ext or math.isnan(energy["stored"]):
-        return math.nan
-    return abs(ext - energy["stored"] - energy["dissipated"]) / abs(ext)
-
-
-def _in_tail(state, sol) -> bool:
-    """Past the peak, yarns ruptured, and the force below solver.tail_grip_fraction P_max."""
-    return (state["first_rupture"] is not None and state["step_Pmax"] is not None
-            and state["step_Pmax"] < state["step"]
-            and state["P_prev"] < sol["tail_grip_fraction"] * state["P_max"])
+                    "widen mesh.band_height", state.step, gt.h_ref)
 
 
 def _finish_jump(s, p, target, mode, sol, res, err):
@@ -653,7 +672,7 @@ def _finish_jump(s, p, target, mode, sol, res, err):
     Plain passes first. Where they stop shrinking the change (over 20 passes), two
     points are taking turns to load, a two-cycle (measured with band_energy "total": the
     same change for 300 passes); the rest of the passes are then relaxed by half."""
-    w, kappa, lam = p.w.x.array.copy(), p.kappa_trial.x.array.copy(), s.lam
+    start, lam = p.state_arrays(), s.lam
     tol, cap = sol["stagger_tolerance"], 10 * sol["max_staggers"]
     changes = []
 
@@ -662,7 +681,7 @@ def _finish_jump(s, p, target, mode, sol, res, err):
         return len(changes) > 20 and changes[-1] > 0.98 * changes[-21]
 
     def relaxed():
-        p.kappa_trial.x.array[:] = 0.5 * (p.kappa_trial.x.array + p.kappa_new)
+        p.correct(relaxation=0.5)
 
     more, err_more, passes = s.stagger(target, mode, tol, cap, res, err, stop=stalled)
     if more.converged and err_more > tol and passes < cap:
@@ -671,31 +690,32 @@ def _finish_jump(s, p, target, mode, sol, res, err):
         passes += extra
     if more.converged:
         return more, err_more, passes
-    p.w.x.array[:], p.kappa_trial.x.array[:], s.lam = w, kappa, lam
+    p.set_state_arrays(dict(w=start["w"], kappa_trial=start["kappa_trial"]))
+    s.lam = lam
     p.update()
     res.iterations = more.iterations  # the failed passes were spent all the same
     return res, err, passes
 
 
-def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
+def _opening_phase(gt: GapTest, run: GapTestRun) -> str:
     p, s = gt.problem, gt.solver
-    sol = scene["solver"]
-    if state.get("mode") is None:
-        state["mode"] = "opening" if sol["control"] == "crack_opening" else "grip"
-    if state["tau"] is None:  # a fresh start (a restart brings its controller state)
-        state["tau"] = s.opening() if state["mode"] == "opening" else s.lam
-        state["dtau"] = sol["initial_step"]
-    tau, dtau, dtau_prev = state["tau"], state["dtau"], state["dtau_prev"]
+    sol, state = gt.scene["solver"], run.state
+    if state.mode is None:
+        state.mode = "opening" if sol["control"] == "crack_opening" else "grip"
+    if state.tau is None:  # a fresh start (a restart brings its controller state)
+        state.tau = s.opening() if state.mode == "opening" else s.lam
+        state.dtau = sol["initial_step"]
+    tau, dtau, dtau_prev = state.tau, state.dtau, state.dtau_prev
     tol = sol["damage_tolerance"]
     staggered = sol["scheme"] == "staggered" and p.has_history
-    while state["opening_steps"] < sol["max_steps"]:
-        mode = state["mode"]
+    while state.opening_steps < sol["max_steps"]:
+        mode = state.mode
         w0 = p.w.x.array.copy()
         lam0 = s.lam
         # after a step whose passes halving did not settle, unsettled passes are finished
         # at once (the jump rule) rather than cut first: cutting again only to grow back
         # locked the step size for the rest of a run (0 kPa, reference scene: 0.05 um)
-        held = state["hold_passes"]
+        held = state.hold_passes
         cuts, err_cut, stag_cut, spent = 0, math.inf, (0.0 if held else math.inf), 0
         by_jump_rule = False
         while True:
@@ -754,19 +774,19 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
                     err_cut = err_pred
                     res.reason = f"predictor error {err_pred:.3g}"
             spent += res.iterations
-            p.w.x.array[:] = w0
+            p.set_state_arrays(dict(w=w0))
             s.lam = lam0
             cuts += 1
             dtau *= 0.5 if res.converged else 0.25
-            log.debug("step %d cut (%s), step size %.3g", state["step"] + 1, res.reason, dtau)
+            log.debug("step %d cut (%s), step size %.3g", state.step + 1, res.reason, dtau)
             if dtau < sol["min_step"]:
-                if mode == "opening" and _in_tail(state, sol):
+                if mode == "opening" and state.in_tail(sol["tail_grip_fraction"]):
                     # the last of the ligament: the opening gauges no longer control the
                     # path; finish under grip control as the machine does (a drop at fixed
                     # grip shows where the snap-back could not be followed)
                     log.warning("tail under grip control from step %d (P = %.3g N)",
-                                state["step"], state["P_prev"])
-                    state["mode"], state["grip_tail_step"] = "grip", state["step"]
+                                state.step, state.P_prev)
+                    state.mode, state.grip_tail_step = "grip", state.step
                     mode, tau, dtau, dtau_prev = "grip", lam0, sol["initial_step"], None
                     continue
                 raise SolverStopped(f"step below solver.min_step at {mode} {tau:.4g} m "
@@ -775,15 +795,15 @@ def _opening_phase(gt: GapTest, scene, commit, state, save_checkpoint) -> str:
         res.iterations += spent  # the cost of the step, rejected attempts included
         unsettled = staggered and err > sol["stagger_tolerance"]
         jump = err_pred > 2 * tol or unsettled
-        P = commit("opening", res, err, cuts, passes, jump, unsettled)
+        P = run.commit("opening", res, err, cuts, passes, jump, unsettled)
         dtau_prev = dtau
         # the predictor's error sets the next step (staggered: it keeps the passes few)
         grow = 2.0 if err_pred == 0 else min(2.0, max(0.5, 0.9 * tol / err_pred))
         dtau = min(sol["max_step"], dtau * grow)
-        state.update(tau=tau, dtau=dtau, dtau_prev=dtau_prev,
-                     opening_steps=state["opening_steps"] + 1,
-                     hold_passes=by_jump_rule and (held or stag_cut < math.inf))
-        save_checkpoint()
+        state.tau, state.dtau, state.dtau_prev = tau, dtau, dtau_prev
+        state.opening_steps += 1
+        state.hold_passes = by_jump_rule and (held or stag_cut < math.inf)
+        run.save_checkpoint()
         reason = _end_of_step(gt, state, P)
         if reason:
             return reason
@@ -795,9 +815,9 @@ def _end_of_step(gt: GapTest, state, P: float) -> str | None:
     below solver.stop_force_fraction of P_max after the peak and a yarn rupture), or the
     grip travel. Raises SolverStopped where the travel ends a run that could separate."""
     sol, load, lam = gt.scene["solver"], gt.scene["loading"], gt.solver.lam
-    if state["P_max"] > 0 and state["step_Pmax"] < state["step"] and \
-            P < sol["stop_force_fraction"] * state["P_max"] and \
-            state["first_rupture"] is not None:
+    if state.P_max > 0 and state.step_Pmax < state.step and \
+            P < sol["stop_force_fraction"] * state.P_max and \
+            state.first_rupture is not None:
         return "separation"
     if abs(lam) > load["max_grip_travel"]:
         e = gt.model.effects
@@ -809,36 +829,36 @@ def _end_of_step(gt: GapTest, state, P: float) -> str | None:
     return None
 
 
-def _dissipation_phase(gt: GapTest, scene, commit, state, save_checkpoint, saved) -> str:
+def _dissipation_phase(gt: GapTest, run: GapTestRun) -> str:
     """Opening phase under dissipation control (solver.control = "dissipation"): opening
     control until a step releases solver.release_switch of the ligament's fracture energy,
     then steps of released secant energy (pathfollow.py), back to opening control where a
     crack arrests, and the last of the ligament under grip control."""
-    s, sol = gt.solver, scene["solver"]
+    s, sol, state = gt.solver, gt.scene["solver"], run.state
     path = DissipationPath(s, gt.path_settings, perturb=gt.break_symmetry)
-    if state.get("path") is not None:  # a restart
-        path.restore(state["path"], saved)
-    while state["opening_steps"] < sol["max_steps"]:
+    if state.path is not None:  # a restart
+        path.restore(state.path, run.saved)
+    while state.opening_steps < sol["max_steps"]:
         opening_n = s.opening()
         try:
             out = path.step()
         except SolverStopped:
-            if path.mode == "grip" or not _in_tail(state, sol):
+            if path.mode == "grip" or not state.in_tail(sol["tail_grip_fraction"]):
                 raise
             # the last of the ligament: no control but the grip's finds the path (the
             # opening gauges are broken through); finish as the testing machine does
-            log.warning("tail under grip control from step %d (P = %.3g N)", state["step"],
-                        state["P_prev"])
-            state["grip_tail_step"] = state["step"]
+            log.warning("tail under grip control from step %d (P = %.3g N)", state.step,
+                        state.P_prev)
+            state.grip_tail_step = state.step
             path.to_grip(sol["initial_step"])
             continue
         jump = out.mode == "jump"
-        P = commit("opening", out.result, 0.0, out.cuts, control="grip" if jump else out.mode,
-                   resolved=not jump, jump=jump)
+        P = run.commit("opening", out.result, 0.0, out.cuts,
+                       control="grip" if jump else out.mode, resolved=not jump, jump=jump)
         path.accepted(out, s.opening() - opening_n)
-        state.update(opening_steps=state["opening_steps"] + 1, mode=path.mode,
-                     path=path.state())
-        save_checkpoint(path.trail_arrays())
+        state.opening_steps += 1
+        state.mode, state.path = path.mode, path.state()
+        run.save_checkpoint(path.trail_arrays())
         reason = _end_of_step(gt, state, P)
         if reason:
             return reason

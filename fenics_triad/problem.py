@@ -16,6 +16,7 @@ converged step is the implicit (backward Euler) solution, reached with regular t
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 from mpi4py import MPI
@@ -252,6 +253,36 @@ class TriadProblem:
         self._damage_cap = damage_cap
         self._damage_memo = []
 
+    # -- the state: unknowns and history arrays ---------------------------------------
+    #: the arrays that make a converged state (checkpoints, temporary evaluations)
+    STATE_ARRAYS = ("w", "kappa_old", "kappa_prev", "kappa_trial")
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """Copies of the unknowns and, with a history, of kappa_n, kappa_n-1 and the
+        history in the forms."""
+        names = self.STATE_ARRAYS if self.has_history else self.STATE_ARRAYS[:1]
+        return {name: getattr(self, name).x.array.copy() for name in names}
+
+    def set_state_arrays(self, arrays: dict) -> None:
+        """Set the arrays given (names of :attr:`STATE_ARRAYS`; None values skipped)."""
+        for name, values in arrays.items():
+            if name not in self.STATE_ARRAYS:
+                raise KeyError(f"{name!r} is not a state array {self.STATE_ARRAYS}")
+            if values is not None:
+                getattr(self, name).x.array[:] = values
+
+    @contextlib.contextmanager
+    def temporarily(self, **arrays):
+        """Within the block the state arrays given hold these values (None: unchanged);
+        after it, the values they had before."""
+        arrays = {k: v for k, v in arrays.items() if v is not None}
+        before = {k: getattr(self, k).x.array.copy() for k in arrays}
+        self.set_state_arrays(arrays)
+        try:
+            yield self
+        finally:
+            self.set_state_arrays(before)
+
     # -- history ---------------------------------------------------------------------
     @property
     def has_history(self) -> bool:
@@ -331,7 +362,7 @@ class TriadProblem:
         return omega
 
     def implex_error(self) -> float:
-        """Largest |omega(kappa_implicit) - omega(kappa_trial)| over all points.
+        """Largest ``|omega(kappa_implicit) - omega(kappa_trial)|`` over all points.
 
         For "implex" the error of the extrapolation; for "staggered" the change that the
         next fixed-point pass would make.
@@ -341,21 +372,27 @@ class TriadProblem:
         return self.damage_change(self.kappa_trial.x.array)
 
     def damage_change(self, kappa: np.ndarray, damage: np.ndarray | None = None) -> float:
-        """Largest |omega(kappa_new) - omega(kappa)| over all points and mechanisms
+        """Largest ``|omega(kappa_new) - omega(kappa)|`` over all points and mechanisms
         (``damage``: omega(kappa) already evaluated)."""
         omega = self.damage_values(kappa) if damage is None else damage
         d = np.abs(self.damage_values(self.kappa_new) - omega)
         return self.mesh.comm.allreduce(float(d.max()) if d.size else 0.0, op=MPI.MAX)
 
-    def correct(self) -> None:
-        """Staggered pass: the history in the forms becomes the implicit one of the state.
+    def correct(self, relaxation: float = 1.0) -> None:
+        """Staggered pass: the history in the forms becomes the implicit one of the state
+        (``relaxation`` < 1: that far from the history in the forms towards it).
 
         Plain fixed-point passes (alternate minimisation). Accelerated passes (Aitken,
         Anderson) were tried: past the peak the implicit problem has several solutions
         and they land on others, at no saving in passes on the gap test.
         """
-        if self.has_history:
+        if not self.has_history:
+            return
+        if relaxation == 1.0:
             self.kappa_trial.x.array[:] = self.kappa_new
+        else:
+            self.kappa_trial.x.array[:] = ((1.0 - relaxation) * self.kappa_trial.x.array
+                                           + relaxation * self.kappa_new)
 
     def advance(self, equilibrium: bool = False) -> None:
         """Commit the converged step: kappa_n-1 <- kappa_n <- kappa_new.

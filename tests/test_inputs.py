@@ -261,6 +261,20 @@ def test_restart_of_a_complete_run_changes_nothing_and_a_damaged_checkpoint_is_r
     status, err = _main(capsys, "run", ELASTIC, "--restart", out)
     assert status == 2 and len(err) == 1 and "damaged checkpoint" in err[0]
     assert str(npz) in err[0] and _snapshot(out) == before
+    # a whole checkpoint whose record has a key this version does not know
+    status, _ = _main(capsys, "run", ELASTIC, "--out", tmp_path / "el2", "--quiet")
+    npz2 = tmp_path / "el2" / "checkpoint" / "rank0.npz"
+    with np.load(npz2) as f:
+        arrays = dict(f)
+    meta = json.loads(str(arrays["meta"]))
+    meta["state"]["from_a_later_version"] = 1
+    np.savez(npz2, **{**arrays, "meta": np.array(json.dumps(meta))})
+    summary = json.loads((tmp_path / "el2" / "summary.json").read_text())
+    (tmp_path / "el2" / "summary.json").write_text(json.dumps({**summary, "completed": False}))
+    before = _snapshot(tmp_path / "el2")
+    status, err = _main(capsys, "run", ELASTIC, "--restart", tmp_path / "el2")
+    assert status == 2 and len(err) == 1 and "from_a_later_version" in err[0]
+    assert _snapshot(tmp_path / "el2") == before
 
 
 # -- results ----------------------------------------------------------------------------
