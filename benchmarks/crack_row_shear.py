@@ -2,7 +2,7 @@
 
 A P1 triangle of the crack row has one horizontal edge on the row's top or bottom, so
 where the opening delta varies along the ligament it takes a shear of about +-delta'/2
-(alternating cell to cell) that the band as a whole does not have (README, Mesh).
+(alternating cell to cell) that the band as a whole does not have (docs/model.md, mesh).
 
 1. For each result directory given, the crack row's |gamma| / H_yy per field frame
    (one-cell P1 gradients of fields.xdmf's displacement, cells opening more than a

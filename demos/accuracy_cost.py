@@ -1,10 +1,12 @@
 # # What accuracy costs: P_max and G_f against wall time, one setting at a time
 #
 # Each group varies one setting of the gap test from a base scene and keeps the rest:
-# crack-band element size, the step tolerance, the damage scheme (IMPL-EX alone or
-# corrected by staggered passes), quadrature degree, P1 / P2, triad count (16, 8, 4
-# merged by weight) and strain measure. For each run: P_max,
-# G_f, their error against the group's finest setting, dofs and wall time. Out come
+# crack-band element size, the step size (the largest release step under dissipation
+# control; the damage tolerance of the quick scene's IMPL-EX), the damage scheme
+# (IMPL-EX alone, corrected by staggered passes, or implicit under dissipation control),
+# quadrature degree, P1 / P2, triad count (16, 8, 4 merged by weight) and strain
+# measure. For each run: P_max, G_f, their error against the group's finest setting,
+# dofs and wall time. Out come
 # `accuracy_cost.csv`, `accuracy_cost.md` and `pareto.png` (error against time).
 #
 #     python demos/accuracy_cost.py [OUT]            # reference scene, every group
@@ -37,8 +39,11 @@ if quick:
 else:
     scene_file = here / "gap_test.toml"
     groups = [("band size [m]", "mesh.band_size", [2e-3, 1e-3, 5e-4], 5e-4),
-              ("damage tolerance", "solver.damage_tolerance", [0.2, 0.1, 0.05], 0.05),
-              ("scheme", "solver.scheme", ["implex", "staggered"], "staggered"),
+              # the step size of the scene's own control
+              (("release step", "solver.release_step", [0.6, 0.3, 0.15], 0.15)
+               if load_scene(scene_file)["solver"]["control"] == "dissipation" else
+               ("damage tolerance", "solver.damage_tolerance", [0.2, 0.1, 0.05], 0.05)),
+              ("scheme", "solver.scheme", ["implex", "staggered", "implicit"], "implicit"),
               ("quadrature degree", "model.quadrature_degree", [1, 2], 2),
               ("Lagrange degree (quadrature 2)", "model.degree", [1, 2], 2),
               ("triad count", "model.triad_count", [4, 8, 16], 16),
@@ -55,6 +60,9 @@ for name, key, values, finest in groups:
         over = [f"{key}={value}"]
         if key == "model.degree":  # P2 needs a degree-2 rule; compare at the same rule
             over.append("model.quadrature_degree=2")
+        if key == "solver.scheme":  # dissipation control is the implicit scheme's
+            control = "dissipation" if v == "implicit" else "crack_opening"
+            over.append(f'solver.control="{control}"')
         s = run_scene(load_scene(scene_file, over), case, comm)
         results[v] = (s, time.perf_counter() - t0)
     # the finest setting that ran to separation is the reference (flagged if not finest)

@@ -6,14 +6,14 @@
 #
 # - read and validate a scene (`fenics_triad.scene.load_scene`, SI units),
 # - run it for several sigma_xx (`fenics_triad.gaptest.run_scene`): the side load is
-#   ramped with the grips held, then the crack opening drives the grips (path
-#   following through the snap-back), damage integrated by the staggered scheme (an
-#   IMPL-EX predictor, then passes to the implicit step),
+#   ramped with the grips held, then the crack opens under path following through the
+#   snap-back (the quick scene: crack-opening control with IMPL-EX damage; the reference
+#   scene: dissipation control with implicit damage),
 # - read P_d, P_max and G_f = W / (C0 H0) (eq. 1) from the summaries.
 #
 # Run with `python demos/gap_test.py [SCENE] [OUT]` or under `mpirun -n 2`; the curves
-# are the same on any number of ranks. The default is the quick scene (about 5 s per
-# case); pass `demos/gap_test.toml` for the reference mesh.
+# are the same on any number of ranks. The default is the quick scene (seconds a case);
+# pass `demos/gap_test.toml` for the reference scene.
 
 import sys
 from pathlib import Path

@@ -22,7 +22,6 @@ __all__ = [
     "eval_expression",
     "expression",
     "form",
-    "mesh_cell",
     "mixed_space",
     "model_to_mesh",
     "petsc_vec",
@@ -30,7 +29,6 @@ __all__ = [
     "quadrature_space",
     "scalar_space",
     "vector_space",
-    "write_meshtags",
 ]
 
 _NEW = hasattr(fem, "functionspace")  # 0.7+: basix.ufl elements, functionspace()
@@ -45,15 +43,10 @@ else:
 # A long timeout: processes that find another one compiling the same form wait for it
 # (FFCx's default of 10 s fails a sweep run as parallel jobs on a cold cache). -O1 -g0:
 # the full model's cold JIT 31 s -> 20 s against -O2 with debug information, with the
-# same time per iteration and the same curve to the last digit (measured, README's Cost).
+# same time per iteration and the same curve to the last digit (benchmarks/iteration_cost.py).
 JIT_OPTIONS = {"cffi_extra_compile_args": ["-O1", "-g0"], "timeout": 600}
 if os.environ.get("FENICS_TRIAD_JIT_CACHE"):  # e.g. a node-local cache on a cluster
     JIT_OPTIONS["cache_dir"] = os.environ["FENICS_TRIAD_JIT_CACHE"]
-
-
-def mesh_cell(msh):
-    """The cell of a mesh as the element constructors want it."""
-    return msh.basix_cell() if _NEW else msh.ufl_cell()
 
 
 def _lagrange(msh, degree, shape=(), family="Lagrange"):
@@ -206,14 +199,6 @@ def model_to_mesh(model, comm, rank: int, gdim: int):
     if hasattr(out, "mesh"):  # 0.10's MeshData
         return out.mesh, out.cell_tags, out.facet_tags
     return out[0], out[1], out[2]
-
-
-def write_meshtags(xdmf, tags, msh) -> None:
-    """XDMFFile.write_meshtags under either signature."""
-    try:
-        xdmf.write_meshtags(tags, msh.geometry)
-    except TypeError:
-        xdmf.write_meshtags(tags)
 
 
 def num_local_cells(msh) -> int:

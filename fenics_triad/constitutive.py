@@ -103,12 +103,12 @@ class TriadComposite:
         plane: 2D plane stress (H block diagonal) or 3D.
         band_energy: what the crack band keeps per crack area: "total" (each law's whole
             dissipation, the energy stored to its onset included: h g_f constant)
-            or "post_onset" (only the part after the onset; not mesh-objective, README).
+            or "post_onset" (only the part after the onset; not mesh-objective: docs/model.md).
         band_axis: the axis along which the band stretches each law's branch: "strain"
             (the law's own; in Hencky strain a fine band must open by h (e^(eps/rho) - 1)
             before its laws end) or "opening" (the nominal stress against the opening
             h (lambda - 1), so a fine band opens as far as the calibrated one; the scene's
-            default). The same in small strain (README, crack band).
+            default). The same in small strain (docs/model.md, crack band).
         band_starts: history name -> the strain from which the band maps that law (None or
             a name left out: the law's onset). :func:`~fenics_triad.material_point.
             crack_row_peak_history` gives the calibrated crack-row point's history at its

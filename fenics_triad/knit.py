@@ -116,7 +116,7 @@ def from_centreline(
         dgamma: gamma'(t); central differences of gamma when omitted.
 
     Returns:
-        Triads with n = gamma'/|gamma'| and weights proportional to the yarn length
+        Triads with n = gamma' / norm(gamma') and weights proportional to the yarn length
         of [t_k - dt/2, t_k + dt/2].
     """
     s = np.asarray(scale, dtype=float).reshape(3, 1)

@@ -120,9 +120,11 @@ def evaluate(strain, triads=None, params=None, history=None, effects: Effects = 
     )
 
 
-def uniaxial_stress_path(strains, axis: int = 0, **kwargs) -> PointResult:
+def uniaxial_stress_path(strains, axis: int = 0,
+                         **kwargs) -> tuple[PointResult, np.ndarray]:
     """Uniaxial stress along ``axis``: H_aa follows ``strains``, the other normal strains
     are solved (Newton, 2 x 2 finite-difference Jacobian) so that their stresses vanish.
+    Returns the states and the strains H (N x 3 x 3) they were reached at.
 
     Shear strains stay zero, so a path along x or y is block diagonal (plane formulas).
     """
@@ -166,7 +168,7 @@ def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
     (and with ``history`` the history vectors, n x n_history).
 
     H_yy grows from 0 to ``e_end`` in ``n`` steps, H_xx = 0 (the ligament holds it),
-    H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, README's mesh), T_zz = 0 (plane
+    H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, docs/model.md, mesh), T_zz = 0 (plane
     stress, solved by Newton on H_zz); damage is that of a band h / h_ref =
     ``band_ratio`` (``pm`` built with ``band=True``; without, the model's own law).
     """
@@ -235,7 +237,7 @@ def crack_row_cohesive_law(pm: PointModel, pm_elastic: PointModel, band_ratio: f
     w = h (lambda - 1) the band's opening, w_c = w - h (lambda_el(t) - 1) the opening
     beyond what the undamaged law (``pm_elastic``: the model with damage off) stretches
     under t over the same h, the part a cohesive crack holds. A band regularises the
-    structure when t(w_c) is the same for every h (README, What accuracy costs).
+    structure when t(w_c) is the same for every h (docs/results.md).
     """
     H, T = crack_row_path(pm_elastic, 1.0, 3.0, 3000)
     lam_el = np.exp(H[:, 1, 1])

@@ -2,7 +2,7 @@
 
 The full centre-notched specimen, x in [-W/2, W/2], y in [-L/2, L/2], with a slot of
 length C0 and width w_n along x at its centre. Cells have size ``band_size`` in the band
-|y| < band_height/2 and grade to ``far_size`` outside it. In the band the two ligaments
+``|y| < band_height/2`` and grade to ``far_size`` outside it. In the band the two ligaments
 (from one cell beyond the notch tips to the sides) are structured: rows of right
 triangles, with one row of height ``band_size`` centred on the crack line y = 0, so a
 straight crack localises in a band of exactly that width whatever the refinement. Their
@@ -31,7 +31,7 @@ BOTTOM, TOP, LEFT, RIGHT, NOTCH, SIDE_FREE = 1, 2, 3, 4, 5, 6
 def _side_levels(L, clip_extent, clip_gap, gauge):
     """y break points of one side, bottom to top: grips, clip ends, ligament-end gauges.
 
-    The clips cover clip_gap/2 <= |y| <= clip_extent * L/2 (L/2 = half the gauge height);
+    The clips cover ``clip_gap/2 <= |y| <= clip_extent * L/2`` (L/2 = half the gauge height);
     points at y = +-gauge are the ligament-end opening gauges.
     """
     e, gp = clip_extent * L, clip_gap / 2
@@ -41,8 +41,8 @@ def _side_levels(L, clip_extent, clip_gap, gauge):
 def band_levels(band_size, band_height, side_levels=()):
     """Row boundaries of the structured band, bottom to top.
 
-    A central row |y| <= band_size/2 on the crack line, then rows of about band_size to
-    |y| = band_height/2, through the side break points inside the band (clip ends).
+    A central row ``|y| <= band_size/2`` on the crack line, then rows of about band_size to
+    ``|y| = band_height/2``, through the side break points inside the band (clip ends).
     """
     s, b = band_size, band_height / 2
     inner = sorted({abs(y) for y in side_levels if s / 2 < abs(y) < b * (1 - 1e-12)})

@@ -151,7 +151,7 @@ class BorderedNewton:
         constraint: PETSc vector c for crack-opening control (None: grip control only).
         rtol, atol: residual tolerances (relative to the unconstrained residual, absolute).
         max_iterations: Newton iterations per solve.
-        release_rtol: dissipation control: |D - target| <= release_rtol target. The
+        release_rtol: dissipation control: ``|D - target| <= release_rtol * target``. The
             released energy is the path's parameter, not a result: a percent of a step's
             target changes nothing but that step's size.
         max_flips: turns between loading and unloading after which a history component

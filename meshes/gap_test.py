@@ -1,10 +1,12 @@
 """gmsh geometry of the centre-notched gap-test specimen (a script, run by fenics_triad).
 
-    python meshes/gap_test.py out.msh [width height notch_length notch_width
-                                       far_size band_size band_height clip_extent clip_gap]
+    python meshes/gap_test.py out.msh [width height notch_length notch_width far_size
+                                       band_size band_height clip_extent clip_gap
+                                       band_cell_length notch_size]
 
-writes the mesh with physical groups: 1 the specimen surface; facets 1 bottom grip,
-2 top grip, 3 left clip, 4 right clip, 5 notch faces, 6 free side ends.
+(in m; the defaults are ``fenics_triad.mesh.build_gap_test_model``'s) writes the mesh
+with physical groups: 1 the specimen surface; facets 1 bottom grip, 2 top grip, 3 left
+clip, 4 right clip, 5 notch faces, 6 free side ends.
 """
 
 import sys

@@ -288,7 +288,7 @@ def test_crack_band_keeps_the_crack_row_s_energy_at_the_material_point(measure):
 def test_crack_row_shear_is_mirror_symmetric_and_adds_work():
     """The plain-jersey stitch is mirror symmetric in x, so the crack-row point's work to
     rupture is the same under a shear +gamma and -gamma (the two triangles of a P1 row,
-    README's mesh), and a shear breaks more: at h_ref/2 with gamma = 0.4 H_yy, as
+    docs/model.md, mesh), and a shear breaks more: at h_ref/2 with gamma = 0.4 H_yy, as
     measured near the peak, the work is 5.7% above the unsheared one's (measured)."""
     pm = mp.PointModel(TriadComposite(P, band_axis="opening"), band=True, measure="hencky")
     w0, wp, wm = (mp.crack_row_work(pm, 0.5, 2.9, 4000, shear) for shear in (0.0, 0.4, -0.4))
@@ -322,7 +322,7 @@ def test_crack_row_cohesive_law_is_the_point_s_work_and_opens_only_with_damage()
 def test_band_from_the_peak_keeps_the_crack_row_point_calibrated_to_its_peak():
     """band_start "peak" (h_ref/8, Hencky, on the opening): along the crack-row path the
     traction is the calibrated point's up to its peak, where each law's band branch then
-    begins; the band from each law's onset peaks 46% higher instead (README). h x the
+    begins; the band from each law's onset peaks 46% higher instead. h x the
     work to rupture stays h_ref's within 3% (measured -0.6%): the laws broken before
     the peak (two triads' transverse ones) cannot be stretched after it."""
     r, e_end, n = 0.125, 1.2 / 0.125 + 0.5, 12000

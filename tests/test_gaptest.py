@@ -1,4 +1,5 @@
 import csv
+import datetime as dt
 import json
 import logging
 import os
@@ -9,6 +10,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
+import dolfinx
 import numpy as np
 import pytest
 
@@ -31,6 +33,12 @@ def test_quick_scene_runs_to_separation(shared_tmp):
     out = shared_tmp("quick")
     s = run_scene(load_scene(QUICK), out)
     assert s["completed"] and s["stop_reason"] == "separation"
+    # where and when: what the docs' tables name
+    run = json.loads((out / "summary.json").read_text())["run"]
+    assert run["ranks"] == MPI.COMM_WORLD.size and run["cores"] >= 1
+    assert abs(dt.date.fromisoformat(run["date_utc"]) - dt.datetime.now(dt.UTC).date()) \
+        <= dt.timedelta(days=1)
+    assert run["dolfinx"] == dolfinx.__version__
     c = _curve(out / "curve.csv")
     assert len(c) == s["n_steps"]
     assert c[-1, 1] < 0.01 * s["P_max_N"]  # separation: force below 1% of P_max
@@ -301,7 +309,7 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     assert s["dissipated_J"] > 0.9 * s["external_work_J"]  # the work went into fracture
     assert s["n_unstable_jumps"] > 0 and s["least_jump_release_J"] >= 0.0
     # the balance checks the part the path resolves (measured: a sixth; yarn ruptures in
-    # the coarse band of this scene are snaps, README)
+    # the coarse band of this scene are snaps)
     assert s["dissipated_J"] - s["energy_released_in_jumps_J"] > 0.1 * s["dissipated_J"]
     # per cell the same account: the regions add up to it, jumps included
     regions = (s["dissipated_crack_row_J"] + s["dissipated_band_off_row_J"]
@@ -315,10 +323,7 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     """Reference scene (each law's band branch from the crack-row point's peak, cells
     0.5 mm long along the ligament and at the slot): G_f within 5% when its band, h_ref/4,
-    is refined 2x and 4x. Measured in session 13 on the quick scene's far field with
-    these cells: +0.4% and >= -2.8%; on this scene in session 14 (runs stopped after the
-    peak): >= +0.6% and >= -2.5%; with 1 mm cells h_ref/16 gave -7.5% or less (README,
-    What accuracy costs)."""
+    is refined 2x and 4x."""
     ref = ROOT / "demos" / "gap_test.toml"
     s = [run_scene(load_scene(ref, [f"mesh.band_size={b}"]), tmp_path / f"b{b}",
                    MPI.COMM_SELF) for b in (1e-3, 5e-4, 2.5e-4)]
@@ -330,13 +335,14 @@ def test_crack_band_makes_G_f_mesh_objective(tmp_path):
 
 @pytest.mark.slow  # two reference runs, 4 min
 @pytest.mark.xfail(strict=True, reason="measured (staggered, structured band): G_f 10386 -> "
-                   "8573 J/m^2 (-17%) from h_ref/2 to h_ref/4 (README, crack band)")
+                   "8573 J/m^2 (-17%) from h_ref/2 to h_ref/4")
 def test_post_onset_band_energy_makes_G_f_mesh_objective(tmp_path):
     """band_energy "post_onset" keeps only the energy after each law's onset: G_f within 5%
     when the band is refined 2x, h_ref/2 -> h_ref/4, is expected to fail."""
     ref = ROOT / "demos" / "gap_test.toml"
     s = [run_scene(load_scene(ref, [f"mesh.band_size={b}", 'model.band_energy="post_onset"',
-                                    'model.band_start="onset"',
+                                    'model.band_start="onset"', 'solver.scheme="staggered"',
+                                    'solver.control="crack_opening"',
                                     "solver.damage_tolerance=0.2"]),
                    tmp_path / f"b{b}", MPI.COMM_SELF) for b in (2e-3, 1e-3)]
     assert all(x["completed"] for x in s)

@@ -58,13 +58,13 @@ def test_frozen():
         Parameters().matrix.E = 1.0
 
 
-def test_readme_scene_reference_is_current():
-    """README's scene table is the one generated from scene.py (keys, defaults, notes)."""
+def test_docs_scene_reference_is_current():
+    """The docs' scene table is the one generated from scene.py (keys, defaults, notes)."""
     from pathlib import Path
 
     from fenics_triad.scene import DEFAULTS, reference_markdown
 
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scenes.md").read_text()
     table = reference_markdown()
     assert table in text
     assert table.count("\n") == 1 + sum(len(t) for t in DEFAULTS.values())

@@ -1,0 +1,174 @@
+"""Result and cost tables of the docs, generated from the result files in docs/results.
+
+    python docs/make_tables.py [OUT_DIR]      # default docs/_generated
+
+Every figure in the tables is read from a file that a demo or a benchmark wrote; each
+table's caption names the machine and the date of its runs (``run`` in the file, see
+``fenics_triad.output.run_info``). The Sphinx build runs this first (docs/conf.py), so
+a table cannot drift from its files. Result files:
+
+- ``results/reference/sigma_xx_<Pa>/summary.json``: ``fenics-triad sweep
+  demos/gap_test.toml --sigma-xx 0,384e3,872e3`` under dissipation control;
+- ``results/curve_cost_quick.json``: ``benchmarks/curve_cost.py --quick --compare``;
+- ``results/band_cohesive_law.jsonl``: ``benchmarks/band_cohesive_law.py --band-start peak``;
+- ``results/iteration_cost.json``, ``results/jit_cost.json``: those benchmarks.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+
+
+def caption(runs: list[dict]) -> str:
+    """'Run on <machine>, <date>' from the run records of a table's files."""
+    if not runs or any(r is None for r in runs):
+        raise ValueError("a result file has no 'run' record (machine and date)")
+    machines = sorted({f"{r['system']}, dolfinx {r['dolfinx']}, {r['cpu']} "
+                       f"({r['cores']} cores), {r['ranks']} MPI rank"
+                       f"{'s' if r['ranks'] > 1 else ''}" for r in runs})
+    dates = sorted({r["date_utc"] for r in runs})
+    return f"Run on {'; '.join(machines)}; {' to '.join(dict.fromkeys([dates[0], dates[-1]]))}."
+
+
+def _num(v, fmt: str) -> str:
+    return "n/a" if v is None else format(v, fmt)
+
+
+def _change(v, ref, digits: int = 1) -> str:
+    if v is None or ref is None or not ref:
+        return ""
+    return f"{100 * (v / ref - 1):+.{digits}f}%"
+
+
+def reference_table(directory: Path) -> str:
+    """The gap test on the reference scene, one row per sigma_xx, with the change of
+    P_max and G_f from the 0 kPa case."""
+    cases = sorted(directory.glob("sigma_xx_*/summary.json"),
+                   key=lambda p: float(p.parent.name.split("_")[-1]))
+    if not cases:
+        raise FileNotFoundError(f"no summary.json under {directory}")
+    rows = [json.loads(p.read_text()) for p in cases]
+    base = rows[0] if rows[0]["sigma_xx_Pa"] == 0 else None
+    head = ("| sigma_xx [kPa] | complete | P_d [N] | P_max [N] | change | G_f [J/m^2] | change "
+            "| G_f path [J/m^2] | steps | Newton its | unstable jumps | wall [s] |\n"
+            "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [head]
+    for s in rows:
+        lines.append(
+            f"| {s['sigma_xx_Pa'] / 1e3:.0f} | {'yes' if s['completed'] else 'no'} "
+            f"| {_num(s['P_d_N'], '.2f')} | {_num(s['P_max_N'], '.2f')} "
+            f"| {_change(s['P_max_N'], base['P_max_N']) if base and s is not base else ''} "
+            f"| {_num(s['G_f_J_m2'], '.0f')} "
+            f"| {_change(s['G_f_J_m2'], base['G_f_J_m2']) if base and s is not base else ''} "
+            f"| {_num(s['G_f_path_J_m2'], '.0f')} | {s['n_steps']} | {s['n_newton']} "
+            f"| {s['n_unstable_jumps']} | {s['wall_s']:.0f} |")
+    schemes = sorted({f"{s['scheme']} / {s['control']}" for s in rows})
+    text = "\n".join(lines)
+    for s in rows:
+        if not s["completed"]:
+            text += (f"\n\nThe {s['sigma_xx_Pa'] / 1e3:.0f} kPa case did not complete "
+                     f"(stop reason: {s['stop_reason']}); its figures are those up to its "
+                     f"last converged step.")
+    text += (f"\n\nScheme and control: {', '.join(schemes)}. "
+             f"{caption([s.get('run') for s in rows])}\n")
+    return text
+
+
+def curve_cost_table(path: Path) -> str:
+    """What a whole curve costs, scheme by scheme, and each scheme's error against the
+    dissipation-controlled run with its step halved."""
+    d = json.loads(path.read_text())
+    ref_p, ref_g = d["P_max_N_halved"], d["G_f_J_m2_halved"]
+    entries = [("dissipation control (implicit)", d),
+               ("the same, release step and iteration target halved",
+                {k[:-len("_halved")]: v for k, v in d.items() if k.endswith("_halved")})]
+    names = {"implex": "IMPL-EX alone, crack-opening control",
+             "staggered": "staggered passes, crack-opening control"}
+    for key, s in d.get("schemes", {}).items():
+        entries.append((names.get(key, key), s))
+    lines = ["| scheme | complete | steps | Newton its | wall [s] | P_max [N] | P_max error "
+             "| G_f [J/m^2] | G_f error |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, s in entries:
+        lines.append(
+            f"| {name} | {'yes' if s['completed'] else 'no'} | {s['n_steps']} "
+            f"| {s['n_newton']} | {s['wall_s']:.0f} | {s['P_max_N']:.2f} "
+            f"| {_change(s['P_max_N'], ref_p, 2)} | {s['G_f_J_m2']:.0f} "
+            f"| {_change(s['G_f_J_m2'], ref_g, 2)} |")
+    scene = Path(d["scene"]).name
+    return ("\n".join(lines) + f"\n\nScene `{scene}`, sigma_xx = 0. Errors against the halved "
+            f"dissipation-controlled run. {caption([d.get('run')])}\n")
+
+
+def band_table(path: Path) -> str:
+    """The crack band's cohesive law at a crack-row point, band by band."""
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    meta = rows.pop()
+    ref = rows[0]["work_J_m2"]
+    lines = ["| band | h [mm] | h x work to rupture [J/m^2] | against h_ref | peak traction "
+             "[MPa] | w_c at 50% / 90% / 99% of the work [mm] |",
+             "|---|---:|---:|---:|---:|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['band']} | {1e3 * r['h_m']:.3g} | {r['work_J_m2']:.0f} "
+            f"| {_change(r['work_J_m2'], ref)} | {r['peak_traction_Pa'] / 1e6:.3f} "
+            f"| {1e3 * r['w_c_50_m']:.3f} / {1e3 * r['w_c_90_m']:.3f} / "
+            f"{1e3 * r['w_c_99_m']:.3f} |")
+    return ("\n".join(lines) + f"\n\nh_ref = {1e3 * meta['h_ref_m']:.3g} mm, band from each "
+            f"law's {meta['band_start']}, geometric stage "
+            f"{'on' if meta['geometric_stage'] else 'off'}. {caption([meta['run']])}\n")
+
+
+def iteration_cost_table(path: Path) -> str:
+    """Time per Newton iteration of the full model against neo-Hookean, by phase."""
+    d = json.loads(path.read_text())
+    full, nh = d["phases_full"], d["phases_neo_hookean"]
+    phases = [k for k in full if k.endswith("_s") and k != "total_s" and k in nh]
+    names = {"jacobian_s": "Jacobian assembly", "residual_s": "residual assembly",
+             "lu_s": "LU factorisation and solve", "total_s": "one Newton iteration"}
+    lines = ["| per iteration [ms] | full model | neo-Hookean | ratio |", "|---|---:|---:|---:|"]
+    for k in [*phases, "total_s"]:
+        lines.append(f"| {names.get(k, k)} | {1e3 * full[k]:.2f} | {1e3 * nh[k]:.2f} "
+                     f"| {full[k] / nh[k]:.2f} |")
+    return ("\n".join(lines) + f"\n\n`{Path(d['scene']).name}`, {d['n_dofs']} dofs, "
+            f"{d['iterations']} iterations each. {caption([d.get('run')])}\n")
+
+
+def jit_cost_table(path: Path) -> str:
+    """Cold JIT per effect set."""
+    d = json.loads(path.read_text())
+    lines = ["| effect set | cold build [s] | of it forms [s] | residual UFL nodes "
+             "| history components |", "|---|---:|---:|---:|---:|"]
+    for name, e in d["effect_sets"].items():
+        lines.append(f"| {name} | {e['cold_jit_s']:.1f} | {e['jit_forms_s']:.1f} "
+                     f"| {e['residual_ufl_nodes']} | {e['n_history']} |")
+    return ("\n".join(lines) + f"\n\n`{Path(d['scene']).name}`, each on an empty cache. "
+            f"{caption([d.get('run')])}\n")
+
+
+TABLES = {
+    "reference_sweep.md": (reference_table, RESULTS / "reference"),
+    "curve_cost_quick.md": (curve_cost_table, RESULTS / "curve_cost_quick.json"),
+    "band_cohesive_law.md": (band_table, RESULTS / "band_cohesive_law.jsonl"),
+    "iteration_cost.md": (iteration_cost_table, RESULTS / "iteration_cost.json"),
+    "jit_cost.md": (jit_cost_table, RESULTS / "jit_cost.json"),
+}
+
+
+def main(out: Path = HERE / "_generated") -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, (make, source) in TABLES.items():
+        (out / name).write_text(make(source))
+        written.append(out / name)
+    return written
+
+
+if __name__ == "__main__":
+    for p in main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE / "_generated"):
+        print(p)
