@@ -76,7 +76,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results", nargs="*", type=Path)
     ap.add_argument("--beta-half", type=float, default=0.4,
-                    help="|gamma| / H_yy at h_ref/2 (measured 0.41-0.45 near the peak)")
+                    help="|gamma| / H_yy at h_ref/2 (what this script measures near the peak)")
     ap.add_argument("--every", type=int, default=4, help="every N-th field frame")
     a = ap.parse_args()
     for res in a.results:

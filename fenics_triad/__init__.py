@@ -2,8 +2,8 @@
 
 import os
 
-# Debian's SCOTCH 7 partitions with threads, and then differently from run to run (measured:
-# one mesh, three partitions in three runs on 2 ranks); one thread makes it repeatable, which
+# Debian's SCOTCH 7 partitions with threads, and then need not give one mesh the same
+# partition twice; one thread makes it repeatable, which
 # a restart on several ranks needs. Read when a mesh is partitioned, so set before any is
 os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
 

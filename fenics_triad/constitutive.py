@@ -207,7 +207,7 @@ class TriadComposite:
     def crack_path_ratio(self, k: int) -> float:
         """eps_N / eps_T of triad k on the crack band's path: the band opens in y, the
         ligament holds x, and z contracts as the matrix would, nu / (1 - nu) of the
-        opening strain (measured 0.89-0.96 at the transverse onsets of a crack-row point)."""
+        opening strain."""
         nu = self.params.matrix.nu
         H = np.diag([0.0, 1.0, -nu / (1 - nu)])
         n, m, l = self._frames[k]

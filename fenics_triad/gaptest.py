@@ -670,8 +670,8 @@ def _finish_jump(s, p, target, mode, sol, res, err):
     fails on the way, the state it started from is kept. Returns (res, err, passes).
 
     Plain passes first. Where they stop shrinking the change (over 20 passes), two
-    points are taking turns to load, a two-cycle (measured with band_energy "total": the
-    same change for 300 passes); the rest of the passes are then relaxed by half."""
+    points are taking turns to load, a two-cycle that plain passes do not leave; the
+    rest of the passes are then relaxed by half."""
     start, lam = p.state_arrays(), s.lam
     tol, cap = sol["stagger_tolerance"], 10 * sol["max_staggers"]
     changes = []

@@ -272,9 +272,7 @@ def test_crack_band_keeps_the_crack_row_s_energy_at_the_material_point(measure):
     """The composite (every mechanism, the geometric stage on) at a point of the crack
     row: H_yy grows, H_xx = 0 (the ligament holds it), T_zz = 0 (plane stress). The work
     per crack area, h x the work per volume to rupture, of rows of h_ref/2 ... /16 is
-    within 5% of h_ref's (measured +2.1%, +2.2-2.3%, +2.2% and, at /16, +2.1% small,
-    +0.2% Hencky; before both yarn laws of the geometric triads mapped their stage's
-    stress, +31% and +58% at /2 and /4). The mechanisms share
+    within 5% of h_ref's. The mechanisms share
     one strain and break in a different order in each band, so this is not exact. In
     Hencky strain the band is posed on the opening."""
     model = TriadComposite(P, band_axis="opening" if measure == "hencky" else "strain")
@@ -288,8 +286,8 @@ def test_crack_band_keeps_the_crack_row_s_energy_at_the_material_point(measure):
 def test_crack_row_shear_is_mirror_symmetric_and_adds_work():
     """The plain-jersey stitch is mirror symmetric in x, so the crack-row point's work to
     rupture is the same under a shear +gamma and -gamma (the two triangles of a P1 row,
-    docs/model.md, mesh), and a shear breaks more: at h_ref/2 with gamma = 0.4 H_yy, as
-    measured near the peak, the work is 5.7% above the unsheared one's (measured)."""
+    docs/model.md, mesh), and a shear breaks more: at h_ref/2 with gamma = 0.4 H_yy, the
+    shear of a crack row near the peak, the work is more than 3% above the unsheared one's."""
     pm = mp.PointModel(TriadComposite(P, band_axis="opening"), band=True, measure="hencky")
     w0, wp, wm = (mp.crack_row_work(pm, 0.5, 2.9, 4000, shear) for shear in (0.0, 0.4, -0.4))
     assert wp == pytest.approx(wm, rel=1e-9)
@@ -323,7 +321,7 @@ def test_band_from_the_peak_keeps_the_crack_row_point_calibrated_to_its_peak():
     """band_start "peak" (h_ref/8, Hencky, on the opening): along the crack-row path the
     traction is the calibrated point's up to its peak, where each law's band branch then
     begins; the band from each law's onset peaks 46% higher instead. h x the
-    work to rupture stays h_ref's within 3% (measured -0.6%): the laws broken before
+    work to rupture stays h_ref's within 3%: the laws broken before
     the peak (two triads' transverse ones) cannot be stretched after it."""
     r, e_end, n = 0.125, 1.2 / 0.125 + 0.5, 12000
     onset = TriadComposite(P, band_axis="opening")

@@ -244,7 +244,7 @@ def test_energy_balance_before_damage(shared_tmp):
 @pytest.mark.serial
 def test_halving_the_step_tolerance_moves_P_max_and_G_f_below_2_percent(tmp_path):
     """The method's own error (issue: < 2% when its step is halved), quick scene, from the
-    default tolerance 0.1 (measured: P_max -0.02%, G_f +0.08%)."""
+    default tolerance 0.1."""
     s = [run_scene(load_scene(QUICK, ['solver.scheme="staggered"', "solver.stagger_tolerance=3e-3",
                                       f"solver.damage_tolerance={t}"]), tmp_path / str(t))
          for t in (0.1, 0.05)]
@@ -293,13 +293,12 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     int Y d(omega) by the trapezoid rule along the path; the unstable jumps (steps no
     smaller step resolves, or whose two ends release more than 3x apart) release a
     non-negative energy, which they dissipate. Along the opening the last of the ligament
-    snaps within one step that the predictor's error does not see (measured: the
-    trapezoid then over-counts the dissipation by 10%)."""
+    snaps within one step that the predictor's error does not see; the trapezoid would
+    over-count its dissipation."""
     out = shared_tmp(f"energy_fracture_{axis}")
     # The default damage tolerance 0.1 and max_step halved:
     # the step control bounds the predictor's error, not the damage increment whose
-    # Y d(omega) the trapezoid rule integrates (measured: 0.88 / 0.37 / 0.14% at damage
-    # tolerance 0.2 / 0.1 / 0.05)
+    # Y d(omega) the trapezoid rule integrates, so the balance's error follows the step
     s = run_scene(load_scene(QUICK, ["model.geometric_stage=false", 'solver.scheme="staggered"',
                                      "solver.stagger_tolerance=3e-3", "solver.max_step=2.5e-4",
                                      f'model.band_axis="{axis}"']),
@@ -308,8 +307,8 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     assert s["energy_balance_error"] < 5e-3
     assert s["dissipated_J"] > 0.9 * s["external_work_J"]  # the work went into fracture
     assert s["n_unstable_jumps"] > 0 and s["least_jump_release_J"] >= 0.0
-    # the balance checks the part the path resolves (measured: a sixth; yarn ruptures in
-    # the coarse band of this scene are snaps)
+    # the balance checks the part the path resolves (yarn ruptures in the coarse band of
+    # this scene are snaps)
     assert s["dissipated_J"] - s["energy_released_in_jumps_J"] > 0.1 * s["dissipated_J"]
     # per cell the same account: the regions add up to it, jumps included
     regions = (s["dissipated_crack_row_J"] + s["dissipated_band_off_row_J"]

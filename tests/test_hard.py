@@ -41,7 +41,7 @@ def test_near_incompressible_matrix_plane_stress(nu):
     st = Strip(model, measure="hencky", nx=2, ny=4)
     path = st.follow([0.05 * st.length, 0.1 * st.length])
     assert path.converged, path.reason
-    assert max(path.iterations) <= 12  # 10 measured at nu = 0.49 and 0.4999
+    assert max(path.iterations) <= 12  # nearly incompressible: a few more than usual
     lam = np.array(path.displacement)
     res, _ = mp.uniaxial_stress_path(np.log(1 + lam / st.length), axis=1, params=p,
                                      plane=True)

@@ -86,7 +86,7 @@ def test_notch_size_sets_the_cells_along_the_slot(notch_size):
     n = MPI.COMM_WORLD.allreduce(int(np.sum(facets.values[facets.indices < msh.topology.index_map(
         1).size_local] == NOTCH)), op=MPI.SUM)
     expected = 2 * (g["notch_length"] + g["notch_width"]) / notch_size
-    assert n == pytest.approx(expected, rel=0.1)  # measured 66 of 66, 34 of 33
+    assert n == pytest.approx(expected, rel=0.1)  # a corner may take a facet more or less
 
 
 def test_meshing_keeps_the_sigint_handler_on_every_rank():

@@ -421,10 +421,9 @@ def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     """The quick scene at 0 kPa: to separation with no unstable jump, the grip travelling
     back where the path snaps back, the two crack tips no more than two band cells apart
     while the leading one is in the first two thirds of its ligament (the nudge picks the
-    right tip where they are alike, then the left follows; measured: one cell on Debian
-    12's and 13's meshes), both past half the ligament. The last third breaks one side
-    first, and its last cells by the free side may break off the crack row (on Debian
-    13's mesh the left tip's cracked crack-row cells end at 12 of 17 mm)."""
+    right tip where they are alike, then the left follows), both past half the ligament.
+    The last third breaks one side first, and its last cells by the free side may break
+    off the crack row."""
     s = run_scene(load_scene(QUICK, DISSIPATION), tmp_path / "q", MPI.COMM_SELF)
     assert s["completed"] and s["stop_reason"] == "separation"
     assert s["n_unstable_jumps"] == 0
@@ -454,9 +453,9 @@ def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
 @pytest.mark.serial
 def test_halving_the_release_step_moves_P_max_and_G_f_little(tmp_path):
     """The method's own error: the largest release step and the iteration target halved
-    move P_max by less than 0.5% and W, G_f by less than 1.5% (quick scene, 0 kPa;
-    measured 0.0% and 0.8%: W counts the travel beyond the largest so far, which after
-    the peak the path reaches at few, scattered steps)."""
+    move P_max by less than 0.5% and W, G_f by less than 1.5% (quick scene, 0 kPa; W
+    counts the travel beyond the largest so far, which after the peak the path reaches
+    at few, scattered steps)."""
     runs = [run_scene(load_scene(QUICK, DISSIPATION + extra), tmp_path / str(k), MPI.COMM_SELF)
             for k, extra in enumerate([[], ["solver.release_step=0.15",
                                             "solver.target_iterations=2"]])]
