@@ -474,7 +474,14 @@ class GapTestRun:
     def commit(self, phase, res, err, cuts, passes=0, jump=False, unsettled=False,
                control=None, resolved=False) -> float:
         """Book a converged step: energy, the curve's row, stages, fields; return its
-        force (N)."""
+        force (N). A signal waits until the step is booked, so the summary, the curve and
+        the history always hold the same steps."""
+        with signals_deferred():
+            return self._commit(phase, res, err, cuts, passes, jump, unsettled, control,
+                                resolved)
+
+    def _commit(self, phase, res, err, cuts, passes, jump, unsettled, control,
+                resolved) -> float:
         gt, p, s, st = self.gt, self.gt.problem, self.gt.solver, self.state
         comm = gt.comm
         jump = self._book_energy(jump, resolved, unsettled)

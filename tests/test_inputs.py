@@ -313,8 +313,10 @@ def test_sweep_arguments_are_checked_before_any_case(tmp_path, capsys):
                                           (signal.SIGTERM, 2)])
 def test_a_signal_stops_the_whole_sweep(tmp_path, signum, jobs):
     out = tmp_path / "sw"
+    # small steps: the case lasts long after its tenth row, where the signal comes
     p = subprocess.Popen(CLI + ["sweep", str(QUICK), "--sigma-xx", "0,384e3", "--out", str(out),
-                                "--no-plots", "--jobs", str(jobs)], stdout=subprocess.PIPE,
+                                "--no-plots", "--jobs", str(jobs), "--set",
+                                "solver.damage_tolerance=0.02"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     curve = out / "sigma_xx_0" / "curve.csv"
     t0 = time.time()
