@@ -317,7 +317,10 @@ def test_a_signal_stops_the_whole_sweep(tmp_path, signum, jobs):
     p = subprocess.Popen(CLI + ["sweep", str(QUICK), "--sigma-xx", "0,384e3", "--out", str(out),
                                 "--no-plots", "--jobs", str(jobs), "--set",
                                 "solver.damage_tolerance=0.02"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True,
+                         # a shell's background job starts with SIGINT ignored, and a child
+                         # inherits that: the sweep starts as it would from a terminal
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     curve = out / "sigma_xx_0" / "curve.csv"
     t0 = time.time()
     while not (curve.is_file() and len(curve.read_text().splitlines()) > 10):
