@@ -128,7 +128,7 @@ class GapTest:
         self.problem = TriadProblem(msh, self.model, m["strain"], m["degree"],
                                     m["quadrature_degree"], sol["scheme"], ratio,
                                     sol["damage_cap"], external if sxx else None,
-                                    release=sol["control"] == "dissipation")
+                                    release=self._release_region(msh))
         self.jit_s = time.perf_counter() - t0
         u = ufl.split(self.problem.w)[0]
         self._clip_travel = compat.form(clip_travel(u)) if sxx else None
@@ -140,6 +140,18 @@ class GapTest:
         self._right_uy = None
         self.n_dofs = self.problem.W.dofmap.index_map.size_global * \
             self.problem.W.dofmap.index_map_bs
+
+    def _release_region(self, msh):
+        """The release dissipation control measures (TriadProblem's ``release``): False
+        without that control, the crack row's or every cell's (``solver.release_region``)."""
+        sol = self.scene["solver"]
+        if sol["control"] != "dissipation":
+            return False
+        region = sol["release_region"]
+        if region == "all":
+            return True
+        height = self.scene["mesh"]["band_size" if region == "crack_row" else "band_height"]
+        return _cells_within(msh, height / 2, region)
 
     def _path_settings(self) -> PathSettings:
         """Dissipation control's sizes: the largest step releases ``solver.release_step``
@@ -251,6 +263,16 @@ class GapTest:
                         "crack-opening control by the notch opening only")
             c = c_notch
         return c_notch, c
+
+
+def _cells_within(msh, half_height, name):
+    """DG0 indicator of the cells within |y| <= half_height."""
+    V0 = compat.scalar_space(msh, "DG", 0)
+    row = fem.Function(V0, name=name)
+    n = compat.num_local_cells(msh)
+    y = np.abs(compat.cell_nodes(msh)[:n, :, 1]).max(axis=1)
+    row.x.array[compat.cell_dofs(V0)[:, 0]] = (y <= half_height * (1 + 1e-9)).astype(float)
+    return row
 
 
 def _band_cells(msh, band_height):

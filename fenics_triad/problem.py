@@ -111,7 +111,9 @@ class TriadProblem:
             the residual stiffness of broken points).
         external: callable v -> linear form of the external load (dead load).
         release: ("implicit") also compile the released secant energy of the step and its
-            derivative, the constraint of dissipation control.
+            derivative, the constraint of dissipation control; True counts every cell, a
+            DG0 Function its cells weighted by its values (1 in the region the control
+            measures, 0 outside).
     """
 
     def __init__(self, msh, model: TriadComposite, measure="hencky", degree=1,
@@ -144,6 +146,8 @@ class TriadProblem:
         nh = model.n_history
         K = len(model.triads)
         self.release_form = self.release_gradient = None
+        # the cells whose release dissipation control measures (None: all of them)
+        self.release_region = None if isinstance(release, bool) else release
         if nh:
             Q = compat.quadrature_space(msh, quadrature_degree, nh)
             self.kappa_old = fem.Function(Q, name="kappa_old")
@@ -184,10 +188,12 @@ class TriadProblem:
             self._damage_expr = compat.expression(
                 ufl.as_vector([om if om is not None else 0.0]
                               + [o if o is not None else 0.0 for o in omu]), self.q_points)
-            if release and scheme == "implicit":
+            if release is not False and scheme == "implicit":
                 # the secant energy the step's damage growth releases at the current state
                 # (dissipation control's constraint) and its derivative
                 rel = model.release(self.H, dmg_n, dmg_t)
+                if self.release_region is not None:
+                    rel = self.release_region * rel
                 self.release_form = compat.form(rel * self.dx)
                 self.release_gradient = compat.form(
                     ufl.derivative(rel * self.dx, self.w, ufl.TestFunction(self.W)))

@@ -493,3 +493,27 @@ def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
                       for x in _rows(tmp_path / d / "curve.csv")]) for d in ("s", "p"))
     assert a.shape == b.shape
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
+
+
+@pytest.mark.parametrize("region", ["band", "crack_row"])
+def test_the_controlled_release_is_measured_in_its_region(region):
+    """solver.release_region: the cells whose release the control measures. The band's
+    have the band's area less the slot's (its rows end at +-band_height/2); the crack
+    row's the central row of both ligaments and no more than the row across the
+    specimen. Summed over owned cells, so 2 ranks give the serial area."""
+    from fenics_triad.gaptest import GapTest
+
+    scene = load_scene(QUICK, DISSIPATION + [f"solver.release_region={region}"])
+    gt = GapTest(scene)
+    row = gt.problem.release_region
+    area = gt.comm.allreduce(fem.assemble_scalar(compat.form(row * gt.problem.dx)),
+                             op=MPI.SUM)
+    g, m = scene["geometry"], scene["mesh"]
+    W, s = g["width"], m["band_size"]
+    if region == "band":
+        assert area == pytest.approx(W * m["band_height"] - g["notch_length"]
+                                     * g["notch_width"], rel=1e-9)
+    else:  # the structured ligaments start one cell beyond the notch tips
+        ligaments = 2 * (W / 2 - g["notch_length"] / 2 - s) * s
+        assert ligaments * (1 - 1e-9) <= area <= W * s
+    assert set(np.unique(row.x.array)) <= {0.0, 1.0}
