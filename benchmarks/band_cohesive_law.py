@@ -32,10 +32,10 @@ from mpi4py import MPI
 
 import numpy as np
 
-from fenics_triad import material_point as mp
-from fenics_triad.constitutive import Effects, TriadComposite
-from fenics_triad.output import run_info
-from fenics_triad.parameters import Parameters
+from fenics_triad.gaptest.output import run_info
+from fenics_triad.model import material_point as mp
+from fenics_triad.model.constitutive import Effects, TriadComposite
+from fenics_triad.model.parameters import Parameters
 
 RATIOS = (1.0, 0.5, 0.25, 0.125, 0.0625)
 

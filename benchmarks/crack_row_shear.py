@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fenics_triad import material_point as mp
-from fenics_triad.constitutive import TriadComposite
-from fenics_triad.parameters import Parameters
+from fenics_triad.model import material_point as mp
+from fenics_triad.model.constitutive import TriadComposite
+from fenics_triad.model.parameters import Parameters
 
 
 def row_shear(result: Path, every: int = 1) -> list[dict]:

@@ -21,9 +21,9 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from fenics_triad.gaptest import run_scene
-from fenics_triad.output import run_info
-from fenics_triad.scene import load_scene
+from fenics_triad.gaptest.output import run_info
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import run_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = ("completed", "stop_reason", "n_steps", "n_newton", "n_factorisations",

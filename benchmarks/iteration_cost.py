@@ -25,10 +25,10 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 
 from fenics_triad import compat
-from fenics_triad.gaptest import GapTest
-from fenics_triad.kinematics import deformation_gradient
-from fenics_triad.output import run_info
-from fenics_triad.scene import load_scene
+from fenics_triad.gaptest.output import run_info
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import GapTest
+from fenics_triad.model.kinematics import deformation_gradient
 
 ROOT = Path(__file__).resolve().parents[1]
 

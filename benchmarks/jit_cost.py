@@ -20,9 +20,9 @@ from mpi4py import MPI
 from ufl.corealg.traversal import unique_pre_traversal
 
 from fenics_triad import compat
-from fenics_triad.gaptest import GapTest
-from fenics_triad.output import run_info
-from fenics_triad.scene import load_scene
+from fenics_triad.gaptest.output import run_info
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import GapTest
 
 ROOT = Path(__file__).resolve().parents[1]
 SETS = {

@@ -22,8 +22,8 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from fenics_triad.gaptest import run_scene
-from fenics_triad.scene import load_scene
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import run_scene
 
 here = Path(__file__).resolve().parent
 args = [a for a in sys.argv[1:] if not a.startswith("--")]

@@ -18,9 +18,9 @@ from mpi4py import MPI
 
 import numpy as np
 
-from fenics_triad.gaptest import run_scene
-from fenics_triad.knit import from_centreline, plain_jersey
-from fenics_triad.scene import load_scene
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import run_scene
+from fenics_triad.model.knit import from_centreline, plain_jersey
 
 here = Path(__file__).resolve().parent
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/custom_knit")

@@ -4,8 +4,8 @@
 # crack-parallel tension sigma_xx hangs on its sides (the paper's tensile gap test).
 # This demo does what `fenics-triad sweep` does, in a few lines:
 #
-# - read and validate a scene (`fenics_triad.scene.load_scene`, SI units),
-# - run it for several sigma_xx (`fenics_triad.gaptest.run_scene`): the side load is
+# - read and validate a scene (`fenics_triad.gaptest.scene.load_scene`, SI units),
+# - run it for several sigma_xx (`fenics_triad.gaptest.specimen.run_scene`): the side load is
 #   ramped with the grips held, then the crack opens under path following through the
 #   snap-back (the quick scene: crack-opening control with IMPL-EX damage; the reference
 #   scene: dissipation control with implicit damage),
@@ -20,8 +20,8 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from fenics_triad.gaptest import run_scene
-from fenics_triad.scene import load_scene
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import run_scene
 
 here = Path(__file__).resolve().parent
 scene_file = Path(sys.argv[1]) if len(sys.argv) > 1 else here / "gap_test_quick.toml"

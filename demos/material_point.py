@@ -5,7 +5,7 @@
 #
 # - read Table I (`fenics_triad.load_parameters`),
 # - follow a uniaxial-stress path with irreversible damage
-#   (`fenics_triad.material_point.uniaxial_stress_path`),
+#   (`fenics_triad.model.material_point.uniaxial_stress_path`),
 # - see PDMS alone, a yarn along its axis and the composite along x and y.
 #
 # Run with `python demos/material_point.py [OUT]`.
@@ -13,7 +13,7 @@
 import sys
 from pathlib import Path
 
-from fenics_triad.demo_point import run
+from fenics_triad.model.point_demo import run
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/point")
 results = run(out)

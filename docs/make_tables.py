@@ -4,7 +4,7 @@
 
 Every figure in the tables is read from a file that a demo or a benchmark wrote; each
 table's caption names the machine and the date of its runs (``run`` in the file, see
-``fenics_triad.output.run_info``). The Sphinx build runs this first (docs/conf.py), so
+``fenics_triad.gaptest.output.run_info``). The Sphinx build runs this first (docs/conf.py), so
 a table cannot drift from its files. Result files:
 
 - ``results/reference/sigma_xx_<Pa>/summary.json``: ``fenics-triad sweep

@@ -7,10 +7,17 @@ import os
 # a restart on several ranks needs. Read when a mesh is partitioned, so set before any is
 os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
 
-from .constitutive import Effects, TriadComposite
 from .errors import InputError, SolverStopped
-from .knit import Triads, from_centreline, from_directions, plain_jersey
-from .parameters import Parameters, load_parameters
+from .model import (
+    Effects,
+    Parameters,
+    TriadComposite,
+    Triads,
+    from_centreline,
+    from_directions,
+    load_parameters,
+    plain_jersey,
+)
 
 __all__ = [
     "Effects",

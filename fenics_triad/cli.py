@@ -26,9 +26,9 @@ log = logging.getLogger("fenics_triad")
 def _run_case(scene_path, out, overrides, a, restart=False, label=""):
     from mpi4py import MPI
 
-    from .gaptest import run_scene
-    from .progress import Progress
-    from .scene import load_scene
+    from .gaptest.progress import Progress
+    from .gaptest.scene import load_scene
+    from .gaptest.specimen import run_scene
 
     comm = MPI.COMM_WORLD
     quiet = a.quiet
@@ -72,8 +72,8 @@ def cmd_sweep(a) -> int:
         raise InputError("--sigma-xx", f"expected comma-separated finite numbers (Pa), got "
                          f"{a.sigma_xx[:40]!r}")
     # every case's scene, parameters and mesh file are checked before the first one runs
-    from .gaptest import check_inputs
-    from .scene import load_scene
+    from .gaptest.scene import load_scene
+    from .gaptest.specimen import check_inputs
 
     for v in values:
         check_inputs(load_scene(a.scene, [*(a.set or []), f"loading.sigma_xx={v!r}"]))
@@ -125,7 +125,7 @@ def cmd_sweep(a) -> int:
                           for k, w in (("P_d_N", 9), ("P_max_N", 9), ("G_f_J_m2", 10)))
             print(f"{s['sigma_xx_Pa'] / 1e3:14.1f} {pd} {pm} {gf} {s['completed']}")
         if not a.no_plots:
-            from .plots import plot_directory
+            from .post.plots import plot_directory
 
             for f in plot_directory(out, a.experiment):
                 print(f"wrote {f}")
@@ -191,7 +191,7 @@ def _sweep_in_processes(a, values, out: Path, jobs: int):
 
 
 def cmd_plot(a) -> int:
-    from .plots import plot_directory
+    from .post.plots import plot_directory
 
     for f in plot_directory(Path(a.directory), a.experiment):
         print(f"wrote {f}")
@@ -199,7 +199,7 @@ def cmd_plot(a) -> int:
 
 
 def cmd_point(a) -> int:
-    from .demo_point import run
+    from .model.point_demo import run
 
     run(Path(a.out), a.params, quiet=a.quiet)
     return 0

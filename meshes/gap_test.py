@@ -4,7 +4,7 @@
                                        band_size band_height clip_extent clip_gap
                                        band_cell_length notch_size]
 
-(in m; the defaults are ``fenics_triad.mesh.build_gap_test_model``'s) writes the mesh
+(in m; the defaults are ``fenics_triad.gaptest.mesh.build_gap_test_model``'s) writes the mesh
 with physical groups: 1 the specimen surface; facets 1 bottom grip, 2 top grip, 3 left
 clip, 4 right clip, 5 notch faces, 6 free side ends.
 """
@@ -13,7 +13,7 @@ import sys
 
 sys.path.insert(0, __file__.rsplit("/", 2)[0])
 
-from fenics_triad.mesh import build_gap_test_model  # noqa: E402
+from fenics_triad.gaptest.mesh import build_gap_test_model  # noqa: E402
 
 if __name__ == "__main__":
     import gmsh

@@ -1,10 +1,10 @@
 import numpy as np
 
-from fenics_triad import material_point as mp
-from fenics_triad.constitutive import Effects
-from fenics_triad.elasticity import transversely_isotropic
-from fenics_triad.knit import plain_jersey
-from fenics_triad.parameters import Parameters
+from fenics_triad.model import material_point as mp
+from fenics_triad.model.constitutive import Effects
+from fenics_triad.model.elasticity import transversely_isotropic
+from fenics_triad.model.knit import plain_jersey
+from fenics_triad.model.parameters import Parameters
 
 PAIRS = [(0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1)]
 
@@ -54,7 +54,7 @@ def test_small_strain_limit_equals_mixture():
 def test_geometric_switch_stiffens_above_eps_sw():
     # a single yarn triad along x with a geometric stage: eq. (10) at eps_N = 2 eps_sw gives
     # alpha = 1/2, so sigma_N is the mean of the two stages' stresses
-    from fenics_triad.knit import from_directions
+    from fenics_triad.model.knit import from_directions
 
     p = Parameters().to_dict()
     p["volume_fraction"] = {"matrix": 0.0, "yarn": 1.0}

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from ufl_eval import scalar_law
 
-from fenics_triad import damage as dmg
-from fenics_triad import material_point as mp
-from fenics_triad.constitutive import Effects, TriadComposite
-from fenics_triad.parameters import Parameters
+from fenics_triad.model import damage as dmg
+from fenics_triad.model import material_point as mp
+from fenics_triad.model.constitutive import Effects, TriadComposite
+from fenics_triad.model.parameters import Parameters
 
 P = Parameters()
 LAWS = {"matrix": (dmg.matrix_damage, P.matrix.eps_mc, P.matrix),  # law, onset, parameters

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from fenics_triad.pictures import available as pictures_available
+from fenics_triad.post.pictures import available as pictures_available
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
@@ -61,9 +61,9 @@ def test_sweep_leaves_plots_beside_the_results(tmp_path):
 @pytest.mark.serial
 def test_field_pictures_render_headless(tmp_path):
     pytest.importorskip("h5py", reason="h5py not installed: pictures skipped")
-    from fenics_triad.gaptest import run_scene
-    from fenics_triad.pictures import render_in_subprocess
-    from fenics_triad.scene import load_scene
+    from fenics_triad.gaptest.scene import load_scene
+    from fenics_triad.gaptest.specimen import run_scene
+    from fenics_triad.post.pictures import render_in_subprocess
 
     s = run_scene(load_scene(ROOT / "demos" / "gap_test_quick.toml"), tmp_path)
     env_display = os.environ.pop("DISPLAY", None)  # headless, as in CI

@@ -14,6 +14,7 @@ DOCS = ROOT / "docs"
 TYPED_TABLE_HEADERS = {
     "| module | what | paper |",
     "| test | checks | tolerance |",
+    "| package | modules | what it holds |",
 }
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fenics_triad.gaptest import GapTest, run_scene
-from fenics_triad.scene import load_scene
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import GapTest, run_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "demos" / "gap_test_quick.toml"

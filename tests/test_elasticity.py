@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from fenics_triad import material_point as mp
-from fenics_triad.constitutive import Effects
-from fenics_triad.knit import from_directions
-from fenics_triad.parameters import Parameters
+from fenics_triad.model import material_point as mp
+from fenics_triad.model.constitutive import Effects
+from fenics_triad.model.knit import from_directions
+from fenics_triad.model.parameters import Parameters
 
 ELASTIC = Effects(False, False, False, False)
 

@@ -26,8 +26,8 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from fenics_triad.errors import InputError  # noqa: E402
-from fenics_triad.parameters import Parameters  # noqa: E402
-from fenics_triad.scene import SCHEMA, validate_scene  # noqa: E402
+from fenics_triad.gaptest.scene import SCHEMA, validate_scene  # noqa: E402
+from fenics_triad.model.parameters import Parameters  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = sorted((ROOT / "demos").glob("*.toml"))

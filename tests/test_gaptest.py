@@ -14,8 +14,8 @@ import dolfinx
 import numpy as np
 import pytest
 
-from fenics_triad.gaptest import run_scene
-from fenics_triad.scene import load_scene
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import run_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "demos" / "gap_test_quick.toml"
@@ -259,7 +259,7 @@ def test_passes_that_halving_does_not_settle_are_not_cut_again(tmp_path, monkeyp
     step (the jump rule), and the next step is not cut for them again: cutting every
     step and growing back locked the step size (reference scene, 0 kPa: 47 of 60 steps
     at 0.05 um). Made visible here by passes that never report settling."""
-    from fenics_triad.solver import BorderedNewton
+    from fenics_triad.fem.solver import BorderedNewton
     real = BorderedNewton.stagger
 
     def unsettled(self, *args, **kwargs):
@@ -267,7 +267,7 @@ def test_passes_that_halving_does_not_settle_are_not_cut_again(tmp_path, monkeyp
         return res, (max(err, 0.1) if passes else err), passes
 
     monkeypatch.setattr(BorderedNewton, "stagger", unsettled)
-    caplog.set_level(logging.DEBUG, logger="fenics_triad.gaptest")
+    caplog.set_level(logging.DEBUG, logger="fenics_triad.gaptest.specimen")
     scene = load_scene(QUICK, ['solver.scheme="staggered"', "solver.max_steps=80"])
     s = run_scene(scene, tmp_path / "s", MPI.COMM_SELF)
     assert s["n_steps"] >= 80  # the run went on

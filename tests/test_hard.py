@@ -18,12 +18,12 @@ import pytest
 from dolfinx import fem
 
 from fenics_triad import compat
-from fenics_triad import material_point as mp
-from fenics_triad.constitutive import TriadComposite
-from fenics_triad.gaptest import run_scene
-from fenics_triad.parameters import Parameters
-from fenics_triad.scene import load_scene
-from fenics_triad.strip import Strip
+from fenics_triad.fem.strip import Strip
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import run_scene
+from fenics_triad.model import material_point as mp
+from fenics_triad.model.constitutive import TriadComposite
+from fenics_triad.model.parameters import Parameters
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "demos" / "gap_test_quick.toml"
@@ -86,8 +86,8 @@ def test_yarn_compression_no_damage_no_switch():
     """eps_N < 0: no axial damage, no switch to the locked stage (alpha = 0), finite."""
     from ufl_eval import scalar_law
 
-    from fenics_triad import damage as dmg
-    from fenics_triad.constitutive import geometric_switch
+    from fenics_triad.model import damage as dmg
+    from fenics_triad.model.constitutive import geometric_switch
 
     p = Parameters()
     eps = [-0.9, -0.4, -1e-9, 0.0]
@@ -178,7 +178,7 @@ def test_parallel_cold_jit_does_not_fail(tmp_path):
 def test_partition_boundary_runs_through_the_crack_band():
     """On 2 ranks each rank owns part of the band, so the 2-rank curve test
     (test_gaptest) checks the crack band across a partition boundary."""
-    from fenics_triad.gaptest import GapTest, _band_cells
+    from fenics_triad.gaptest.specimen import GapTest, _band_cells
 
     scene = load_scene(QUICK)
     gt = GapTest(scene)
@@ -226,7 +226,7 @@ def test_a_signal_from_another_thread_waits_for_the_frame():
     import signal
     import threading
 
-    from fenics_triad.output import signals_deferred
+    from fenics_triad.gaptest.output import signals_deferred
 
     def killer(n):
         """A thread started before the block (so it does not block n, like MPI's):
@@ -280,9 +280,9 @@ def _box_uniaxial(measure, nu):
     """A 3D P1 box in uniaxial stress (symmetry planes x = 0, y = 0, z = 0; top pulled)."""
     from dolfinx import mesh as dmesh
 
-    from fenics_triad.constitutive import Effects
-    from fenics_triad.problem import TriadProblem
-    from fenics_triad.solver import BorderedNewton
+    from fenics_triad.fem.problem import TriadProblem
+    from fenics_triad.fem.solver import BorderedNewton
+    from fenics_triad.model.constitutive import Effects
 
     p = Parameters()
     p = dataclasses.replace(p, matrix=dataclasses.replace(p.matrix, nu=nu))

@@ -22,8 +22,8 @@ import pytest
 
 from fenics_triad import cli
 from fenics_triad.errors import InputError
-from fenics_triad.output import non_finite, strict_json
-from fenics_triad.scene import DEFAULTS, SCHEMA, load_scene, validate_scene
+from fenics_triad.gaptest.output import non_finite, strict_json
+from fenics_triad.gaptest.scene import DEFAULTS, SCHEMA, load_scene, validate_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "demos" / "gap_test_quick.toml"
@@ -90,14 +90,14 @@ def test_a_geo_script_as_mesh_is_refused_and_not_run(tmp_path, capsys):
 def test_gmsh_runs_no_option_script_beside_a_mesh(tmp_path):
     """gmsh merges <file>.opt (a script) after opening a file; the mesh is read from a
     private copy, so the .opt beside it is never seen."""
-    from fenics_triad.mesh import gap_test_mesh
+    from fenics_triad.gaptest.mesh import gap_test_mesh
 
     marker = tmp_path / "ran"
     scene = load_scene(QUICK)
     mesh = tmp_path / "user.msh"
     import gmsh
 
-    from fenics_triad.mesh import build_gap_test_model
+    from fenics_triad.gaptest.mesh import build_gap_test_model
 
     gmsh.initialize()
     g, m = scene["geometry"], scene["mesh"]
@@ -366,7 +366,7 @@ def test_help_lists_the_exit_statuses_and_version(capsys):
 
 
 def test_set_reaches_tables_in_tables():
-    from fenics_triad.scene import apply_override
+    from fenics_triad.gaptest.scene import apply_override
 
     data = {"geometry": {"width": 0.05}}
     apply_override(data, "parameters.matrix.E=2e6")

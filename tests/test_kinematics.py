@@ -4,7 +4,7 @@ import scipy.linalg
 import ufl
 from ufl_eval import constant, evaluate
 
-from fenics_triad.kinematics import eigenvalues_sym3, strain
+from fenics_triad.model.kinematics import eigenvalues_sym3, strain
 
 
 def _random_F(rng, plane):

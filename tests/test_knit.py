@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from fenics_triad import material_point as mp
-from fenics_triad.constitutive import Effects
-from fenics_triad.knit import from_centreline, plain_jersey
+from fenics_triad.model import material_point as mp
+from fenics_triad.model.constitutive import Effects
+from fenics_triad.model.knit import from_centreline, plain_jersey
 
 
 def test_plain_jersey_triads():

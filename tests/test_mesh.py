@@ -11,9 +11,9 @@ import ufl
 from dolfinx import fem
 
 from fenics_triad import compat
-from fenics_triad.mesh import BOTTOM, LEFT, NOTCH, RIGHT, SIDE_FREE, TOP, gap_test_mesh
-from fenics_triad.problem import crack_band_ratio
-from fenics_triad.scene import validate_scene
+from fenics_triad.fem.problem import crack_band_ratio
+from fenics_triad.gaptest.mesh import BOTTOM, LEFT, NOTCH, RIGHT, SIDE_FREE, TOP, gap_test_mesh
+from fenics_triad.gaptest.scene import validate_scene
 
 SCENE = {"geometry": {"clip_gap": 8e-3, "clip_extent": 0.6},
          "mesh": {"band_size": 1e-3, "far_size": 5e-3}}

@@ -3,7 +3,7 @@ import dataclasses
 import pytest
 
 from fenics_triad.errors import InputError
-from fenics_triad.parameters import ASSUMED, Parameters, axial_law_jump, load_parameters
+from fenics_triad.model.parameters import ASSUMED, Parameters, axial_law_jump, load_parameters
 
 
 def test_table1_defaults_and_roundtrip(tmp_path):
@@ -62,7 +62,7 @@ def test_docs_scene_reference_is_current():
     """The docs' scene table is the one generated from scene.py (keys, defaults, notes)."""
     from pathlib import Path
 
-    from fenics_triad.scene import DEFAULTS, reference_markdown
+    from fenics_triad.gaptest.scene import DEFAULTS, reference_markdown
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "scenes.md").read_text()
     table = reference_markdown()

@@ -20,13 +20,13 @@ from dolfinx.fem import petsc as fem_petsc
 from scipy.optimize import brentq
 
 from fenics_triad import compat
-from fenics_triad.constitutive import Effects, TriadComposite
-from fenics_triad.gaptest import run_scene
-from fenics_triad.knit import from_directions
-from fenics_triad.parameters import Parameters, VolumeFraction
-from fenics_triad.problem import TriadProblem
-from fenics_triad.scene import load_scene
-from fenics_triad.strip import Strip
+from fenics_triad.fem.problem import TriadProblem
+from fenics_triad.fem.strip import Strip
+from fenics_triad.gaptest.scene import load_scene
+from fenics_triad.gaptest.specimen import run_scene
+from fenics_triad.model.constitutive import Effects, TriadComposite
+from fenics_triad.model.knit import from_directions
+from fenics_triad.model.parameters import Parameters, VolumeFraction
 
 L, NY, WIDTH = 0.05, 9, 2e-3
 H = L / NY  # the band: the middle row of cells
@@ -277,7 +277,7 @@ def test_points_that_cycle_follow_their_drive_or_are_held(hold):
     """HistoryBounds: a component that turns between loading and unloading twice follows
     its drive from then on (below kappa_n too), or, asked to hold, stays at kappa_n; one
     that turned once is left free (max(kappa_n, drive))."""
-    from fenics_triad.solver import HistoryBounds
+    from fenics_triad.fem.solver import HistoryBounds
     p = _homogeneous_problem(Effects(True, True, True, False), "hencky", 2, [0.0, 1.0, 0.0])
     _set_stretch(p, (1.0, 1.10), 2)
     p.kappa_old.x.array[:] = p.drive_values()  # every component at its kink
@@ -442,7 +442,7 @@ def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     assert np.abs(left - right)[growing].max() <= 2 * band + 1e-12
     # what the machine records: the grip never travels back, and its area is W (to the
     # 10 digits of curve.csv)
-    from fenics_triad.plots import machine_curve, read_case
+    from fenics_triad.post.plots import machine_curve, read_case
 
     case = read_case(tmp_path / "q")
     mu, mP = machine_curve(case["u"], case["P"])
@@ -501,7 +501,7 @@ def test_the_controlled_release_is_measured_in_its_region(region):
     have the band's area less the slot's (its rows end at +-band_height/2); the crack
     row's the central row of both ligaments and no more than the row across the
     specimen. Summed over owned cells, so 2 ranks give the serial area."""
-    from fenics_triad.gaptest import GapTest
+    from fenics_triad.gaptest.specimen import GapTest
 
     scene = load_scene(QUICK, DISSIPATION + [f"solver.release_region={region}"])
     gt = GapTest(scene)

@@ -9,8 +9,8 @@ from dolfinx import mesh as dmesh
 from dolfinx.fem import petsc as fem_petsc
 
 from fenics_triad import compat
-from fenics_triad.constitutive import TriadComposite
-from fenics_triad.problem import TriadProblem
+from fenics_triad.fem.problem import TriadProblem
+from fenics_triad.model.constitutive import TriadComposite
 
 
 def _state(problem, amp=0.3):

@@ -11,12 +11,12 @@ from dolfinx import fem
 from dolfinx import mesh as dmesh
 
 from fenics_triad import compat
-from fenics_triad import damage as dmg
-from fenics_triad.constitutive import Effects, TriadComposite
-from fenics_triad.knit import from_directions
-from fenics_triad.material_point import uniaxial_stress_path
-from fenics_triad.parameters import Parameters, VolumeFraction
-from fenics_triad.strip import Strip
+from fenics_triad.fem.strip import Strip
+from fenics_triad.model import damage as dmg
+from fenics_triad.model.constitutive import Effects, TriadComposite
+from fenics_triad.model.knit import from_directions
+from fenics_triad.model.material_point import uniaxial_stress_path
+from fenics_triad.model.parameters import Parameters, VolumeFraction
 
 
 def test_patch_uniform_stretch_is_the_material_point():

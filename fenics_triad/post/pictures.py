@@ -39,7 +39,7 @@ def render_in_subprocess(case) -> list[Path]:
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "fenics_triad.pictures", str(case)],
+    r = subprocess.run([sys.executable, "-m", "fenics_triad.post.pictures", str(case)],
                        capture_output=True, text=True)
     if r.returncode != 0:
         tail = (r.stderr.strip().splitlines() or ["no output"])[-1]

@@ -32,7 +32,7 @@ from mpi4py import MPI
 
 import numpy as np
 
-from .errors import SolverStopped
+from ..errors import SolverStopped
 from .solver import NewtonResult
 
 __all__ = ["DissipationPath", "PathSettings", "StepOutcome"]

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .record import EnergyBook, RunState
 
 __all__ = ["read", "restore", "write", "write_scene"]

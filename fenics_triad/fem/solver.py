@@ -41,7 +41,7 @@ import numpy as np
 from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 
-from . import compat
+from .. import compat
 
 __all__ = ["MODES", "BorderedNewton", "CriticalMode", "HistoryBounds", "NewtonResult"]
 

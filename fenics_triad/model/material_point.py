@@ -16,7 +16,7 @@ import ufl
 from dolfinx import fem
 from dolfinx import mesh as dmesh
 
-from . import compat
+from .. import compat
 from .constitutive import Effects, TriadComposite
 from .knit import Triads
 

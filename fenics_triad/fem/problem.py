@@ -26,10 +26,10 @@ import ufl
 from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 
-from . import compat
-from .constitutive import TriadComposite
-from .elasticity import isotropic_stress
-from .kinematics import deformation_gradient, strain
+from .. import compat
+from ..model.constitutive import TriadComposite
+from ..model.elasticity import isotropic_stress
+from ..model.kinematics import deformation_gradient, strain
 
 __all__ = ["SCHEMES", "TriadProblem", "cell_widths", "crack_band_ratio"]
 

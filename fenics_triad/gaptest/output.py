@@ -19,8 +19,8 @@ import numpy as np
 from dolfinx import fem
 from dolfinx.io import XDMFFile
 
-from . import compat
-from .errors import InputError
+from .. import compat
+from ..errors import InputError
 
 __all__ = ["CURVE_COLUMNS", "DirectoryLock", "ResultWriter", "completed_summary", "non_finite",
            "prepare_directory", "run_info", "signals_deferred", "strict_json"]
@@ -113,7 +113,7 @@ def run_info(comm) -> dict:
 
     import dolfinx
 
-    from . import __version__
+    from .. import __version__
 
     cpu = platform.processor() or platform.machine()
     with contextlib.suppress(OSError):

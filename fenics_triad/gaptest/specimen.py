@@ -23,10 +23,16 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from . import checkpoint, compat, material_point
-from .constitutive import Effects, TriadComposite
-from .errors import InputError, SolverStopped
-from .knit import plain_jersey
+from .. import compat
+from ..errors import InputError, SolverStopped
+from ..fem.pathfollow import DissipationPath, PathSettings
+from ..fem.problem import TriadProblem, cell_widths, crack_band_ratio
+from ..fem.solver import BorderedNewton
+from ..model import material_point
+from ..model.constitutive import Effects, TriadComposite
+from ..model.knit import plain_jersey
+from ..model.parameters import load_parameters
+from . import checkpoint
 from .mesh import BOTTOM, LEFT, RIGHT, TOP, check_mesh_file, gap_test_mesh
 from .output import (
     DirectoryLock,
@@ -37,11 +43,7 @@ from .output import (
     run_info,
     signals_deferred,
 )
-from .parameters import load_parameters
-from .pathfollow import DissipationPath, PathSettings
-from .problem import TriadProblem, cell_widths, crack_band_ratio
 from .record import EnergyBook, RunState
-from .solver import BorderedNewton
 
 __all__ = ["GapTest", "GapTestRun", "run_scene"]
 
@@ -861,7 +863,7 @@ def _end_of_step(gt: GapTest, state, P: float) -> str | None:
 def _dissipation_phase(gt: GapTest, run: GapTestRun) -> str:
     """Opening phase under dissipation control (solver.control = "dissipation"): opening
     control until a step releases solver.release_switch of the ligament's fracture energy,
-    then steps of released secant energy (pathfollow.py), back to opening control where a
+    then steps of released secant energy (fem/pathfollow.py), back to opening control where a
     crack arrests, and the last of the ligament under grip control."""
     s, sol, state = gt.solver, gt.scene["solver"], run.state
     path = DissipationPath(s, gt.path_settings, perturb=gt.break_symmetry)

@@ -19,8 +19,8 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from . import compat
-from .errors import InputError
+from .. import compat
+from ..errors import InputError
 
 __all__ = ["BOTTOM", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "band_levels",
            "build_gap_test_model", "check_mesh_file", "gap_test_mesh"]
@@ -206,7 +206,7 @@ def _open_mesh_file(name: str, scene: dict) -> None:
 
     import gmsh
 
-    from .scene import MAX_MESH_BYTES, read_bytes
+    from ..datafile import MAX_MESH_BYTES, read_bytes
 
     if not name.lower().endswith(".msh"):
         raise InputError("mesh.file", "expected a gmsh .msh mesh (data); scripts such as "

@@ -16,8 +16,8 @@ import numpy as np
 from dolfinx import fem
 from dolfinx import mesh as dmesh
 
-from . import compat
-from .constitutive import TriadComposite
+from .. import compat
+from ..model.constitutive import TriadComposite
 from .problem import TriadProblem, crack_band_ratio
 from .solver import BorderedNewton
 

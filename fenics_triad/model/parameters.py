@@ -16,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = [
     "ASSUMED",
@@ -303,7 +303,7 @@ def _build(cls, section: str, values: Mapping[str, Any]):
         if key not in names:
             raise InputError(f"{section}.{key}", f"unknown key; expected one of {sorted(names)}")
         if isinstance(v, bool) or not isinstance(v, int | float):
-            from .scene import describe
+            from ..datafile import describe
 
             raise InputError(f"{section}.{key}", f"expected a number, got {describe(v)}")
         try:
@@ -319,13 +319,13 @@ def _build(cls, section: str, values: Mapping[str, Any]):
 def load_parameters(params: Parameters | Mapping | str | Path | None = None) -> Parameters:
     """Return :class:`Parameters` from an object, a mapping or a TOML file (None: Table I)."""
     if params is None:
-        text = resources.files("fenics_triad").joinpath("data/table1.toml").read_text()
+        text = resources.files("fenics_triad.model").joinpath("data/table1.toml").read_text()
         return Parameters.from_mapping(tomllib.loads(text))
     if isinstance(params, Parameters):
         return params
     if isinstance(params, Mapping):
         return Parameters.from_mapping(params)
-    from .scene import parse_toml
+    from ..datafile import parse_toml
 
     path = Path(params)
     data = parse_toml(path, "parameters")

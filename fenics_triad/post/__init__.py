@@ -1,0 +1,1 @@
+"""Post-processing: force-displacement and trend plots, field pictures."""
