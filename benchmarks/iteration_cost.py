@@ -91,9 +91,9 @@ def main(argv=None):
     a = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
     t0 = time.perf_counter()
-    gt = GapTest(load_scene(a.scene), comm)
+    gap_test = GapTest(load_scene(a.scene), comm)
     t_build_full = time.perf_counter() - t0
-    p = gt.problem
+    p = gap_test.problem
     t0 = time.perf_counter()
     w_nh, R_nh, J_nh = neo_hookean_forms(p.W)
     t_build_nh = time.perf_counter() - t0
@@ -102,14 +102,14 @@ def main(argv=None):
     t_full, t_nh = full["total_s"], nh["total_s"]
     peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
     out = dict(ratio=t_full / t_nh, seconds_per_iteration_full=t_full,
-               seconds_per_iteration_neo_hookean=t_nh, n_dofs=gt.n_dofs, ranks=comm.size,
+               seconds_per_iteration_neo_hookean=t_nh, n_dofs=gap_test.n_dofs, ranks=comm.size,
                iterations=a.iterations, phases_full=full, phases_neo_hookean=nh,
                build_s_full=t_build_full,
                build_s_neo_hookean=t_build_nh, peak_rss_MiB=peak / 1024,
                scene=str(a.scene))
     if comm.rank == 0:
         print(json.dumps(dict(out, run=run_info(comm))))
-    gt.solver.destroy()
+    gap_test.solver.destroy()
 
 
 if __name__ == "__main__":

@@ -44,13 +44,13 @@ def main(argv=None):
         with tempfile.TemporaryDirectory() as cache:
             compat.JIT_OPTIONS["cache_dir"] = comm.bcast(cache, root=0)
             t0 = time.perf_counter()
-            gt = GapTest(load_scene(scene_file, over), comm)
+            gap_test = GapTest(load_scene(scene_file, over), comm)
             cold = time.perf_counter() - t0
-            integrand = gt.problem.R_internal.integrals()[0].integrand()
+            integrand = gap_test.problem.R_internal.integrals()[0].integrand()
             nodes = sum(1 for _ in unique_pre_traversal(integrand))
-            out[name] = dict(cold_jit_s=cold, jit_forms_s=gt.jit_s, residual_ufl_nodes=nodes,
-                             n_history=gt.model.n_history)
-            gt.solver.destroy()
+            out[name] = dict(cold_jit_s=cold, jit_forms_s=gap_test.jit_s, residual_ufl_nodes=nodes,
+                             n_history=gap_test.model.n_history)
+            gap_test.solver.destroy()
     if comm.rank == 0:
         print(json.dumps(dict(scene=scene_file, effect_sets=out, run=run_info(comm)), indent=1))
 

@@ -39,16 +39,16 @@ def main(argv=None):
     rows = []
     for h in (float(v) for v in a.sizes.split(",")):
         t0 = time.perf_counter()
-        gt = GapTest(load_scene(a.scene, [f"mesh.far_size={h}", f"mesh.band_size={h}"]), comm)
+        gap_test = GapTest(load_scene(a.scene, [f"mesh.far_size={h}", f"mesh.band_size={h}"]), comm)
         setup = time.perf_counter() - t0
-        p = gt.problem
+        p = gap_test.problem
         ph = time_iterations(p.w, p.residual, p.jacobian, a.iterations, phases=True)
         t = ph["total_s"]
-        rows.append(dict(h_m=h, n_dofs=gt.n_dofs, seconds_per_iteration=t, phases=ph,
+        rows.append(dict(h_m=h, n_dofs=gap_test.n_dofs, seconds_per_iteration=t, phases=ph,
                          setup_s=setup))
-        gt.solver.destroy()
+        gap_test.solver.destroy()
         if comm.rank == 0:
-            print(f"# h = {h:g} m: {gt.n_dofs} dofs, {t:.3f} s per iteration", flush=True)
+            print(f"# h = {h:g} m: {gap_test.n_dofs} dofs, {t:.3f} s per iteration", flush=True)
     exponent = None
     if len(rows) > 1:
         d = np.log([r["n_dofs"] for r in rows])

@@ -17,15 +17,15 @@ OFF = ["model.matrix_damage=false", "model.yarn_axial_damage=false",
 
 
 def test_elastic_scene_has_no_history_and_no_damage_terms():
-    gt = GapTest(load_scene(QUICK, OFF))
-    p = gt.problem
-    assert not p.has_history and gt.model.n_history == 0
+    gap_test = GapTest(load_scene(QUICK, OFF))
+    p = gap_test.problem
+    assert not p.has_history and gap_test.model.n_history == 0
     coeffs = p.R_internal.coefficients()
     assert all(c.function_space == p.W for c in coeffs)  # no Quadrature history in the form
     full = GapTest(load_scene(QUICK))
     assert full.model.n_history == 1 + 2 * len(full.model.triads)
     assert any(c.function_space != full.problem.W for c in full.problem.R_internal.coefficients())
-    gt.solver.destroy()
+    gap_test.solver.destroy()
     full.solver.destroy()
 
 

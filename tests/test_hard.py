@@ -181,13 +181,13 @@ def test_partition_boundary_runs_through_the_crack_band():
     from fenics_triad.gaptest.specimen import GapTest, _band_cells
 
     scene = load_scene(QUICK)
-    gt = GapTest(scene)
-    cells = _band_cells(gt.mesh, scene["mesh"]["band_height"])
-    n_owned = gt.mesh.topology.index_map(2).size_local
+    gap_test = GapTest(scene)
+    cells = _band_cells(gap_test.mesh, scene["mesh"]["band_height"])
+    n_owned = gap_test.mesh.topology.index_map(2).size_local
     owned = int(np.count_nonzero(cells < n_owned))
     counts = MPI.COMM_WORLD.allgather(owned)
     assert min(counts) > 0.2 * sum(counts)  # both ranks hold a real share of the band
-    gt.solver.destroy()
+    gap_test.solver.destroy()
 
 
 @pytest.mark.serial

@@ -504,9 +504,9 @@ def test_the_controlled_release_is_measured_in_its_region(region):
     from fenics_triad.gaptest.specimen import GapTest
 
     scene = load_scene(QUICK, DISSIPATION + [f"solver.release_region={region}"])
-    gt = GapTest(scene)
-    row = gt.problem.release_region
-    area = gt.comm.allreduce(fem.assemble_scalar(compat.form(row * gt.problem.dx)),
+    gap_test = GapTest(scene)
+    row = gap_test.problem.release_region
+    area = gap_test.comm.allreduce(fem.assemble_scalar(compat.form(row * gap_test.problem.dx)),
                              op=MPI.SUM)
     g, m = scene["geometry"], scene["mesh"]
     W, s = g["width"], m["band_size"]

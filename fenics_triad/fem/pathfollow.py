@@ -92,7 +92,7 @@ class DissipationPath:
         if solver.p.has_history and solver.p.release_form is None:
             raise ValueError("dissipation control needs the problem's release forms "
                              "(TriadProblem(..., release=True))")
-        self.s, self.p, self.settings = solver, solver.p, settings
+        self.solver, self.problem, self.settings = solver, solver.p, settings
         # perturb(): break the specimen's symmetry at the current state (a branch choice)
         self.perturb = perturb
         self.mode = "opening" if solver.c is not None else "grip"
@@ -130,8 +130,8 @@ class DissipationPath:
         Raises SolverStopped when no control finds the next state: the grip step below
         ``min_step``, or opening and dissipation control handing over to each other more
         than three times."""
-        p, s, st = self.p, self.s, self.settings
-        w_n, lam_n, c_n = p.w.x.array.copy(), s.lam, s.opening()
+        problem, solver, st = self.problem, self.solver, self.settings
+        w_n, lam_n, c_n = problem.w.x.array.copy(), solver.lam, solver.opening()
         cuts, spent, perturbed, handovers, hold = 0, 0, False, 0, False
         while True:
             mode, size = self.mode, self.sizes[self.mode]
@@ -140,20 +140,20 @@ class DissipationPath:
             if perturbed:
                 self.perturb()
             target = {"opening": c_n + size, "grip": lam_n + size, "dissipation": size}[mode]
-            res = s.solve(target, mode, max_iterations=st.max_iterations, hold=hold)
+            res = solver.solve(target, mode, max_iterations=st.max_iterations, hold=hold)
             spent += res.iterations
-            released = s.released() if res.converged and p.has_history else 0.0
+            released = solver.released() if res.converged and problem.has_history else 0.0
             refused = False
             if res.converged:
                 res.reason = self._refusal(mode, size, lam_n, released)
                 res.converged, refused = not res.reason, bool(res.reason)
             if res.converged:
-                p.update()
+                problem.update()
                 res.iterations = spent
                 return StepOutcome(mode, size, res, cuts, released)
-            p.w.x.array[:] = w_n
-            s.lam = lam_n
-            if not hold and p.has_history and not refused:
+            problem.w.x.array[:] = w_n
+            solver.lam = lam_n
+            if not hold and problem.has_history and not refused:
                 # Newton did not converge: again at the same size, the points that cycle
                 # held (HistoryBounds), and so for the rest of the step
                 hold = True
@@ -182,7 +182,7 @@ class DissipationPath:
                 if out is None:
                     raise SolverStopped(f"{mode} step below its smallest size ({res.reason};"
                                         f" {handovers} changes of control in the step)")
-                self.mode = "dissipation" if self.s.c is not None else "grip"
+                self.mode = "dissipation" if self.solver.c is not None else "grip"
                 self.sizes["dissipation"] = st.switch_release
                 return out
             self.mode = handover
@@ -194,45 +194,47 @@ class DissipationPath:
         its state) until damage changes by at most ``tolerance``: a snap that no step
         resolves, which the caller books as an unstable jump (what it releases is
         dissipated). None if a pass fails."""
-        p, s = self.p, self.s
-        p.w.x.array[:] = w_n
-        s.lam = lam_n
-        history = p.kappa_old.x.array.copy()
-        omega = start = p.damage_values(history)
+        problem, solver = self.problem, self.solver
+        problem.w.x.array[:] = w_n
+        solver.lam = lam_n
+        history = problem.kappa_old.x.array.copy()
+        omega = start = problem.damage_values(history)
         for _ in range(passes):
-            res = s.solve(lam_n, "grip", max_iterations=self.settings.max_iterations,
+            res = solver.solve(lam_n, "grip", max_iterations=self.settings.max_iterations,
                           history=history)
             spent += res.iterations
             if not res.converged:
-                p.w.x.array[:] = w_n
-                s.lam = lam_n
+                problem.w.x.array[:] = w_n
+                solver.lam = lam_n
                 return None
-            history = np.maximum(history, p.drive_values())
-            new = p.damage_values(history)
-            change = p.mesh.comm.allreduce(float(np.abs(new - omega).max(initial=0.0)),
+            history = np.maximum(history, problem.drive_values())
+            new = problem.damage_values(history)
+            change = problem.mesh.comm.allreduce(float(np.abs(new - omega).max(initial=0.0)),
                                            op=MPI.MAX)
             omega = new
             if change <= tolerance:
                 break
-        grown = p.mesh.comm.allreduce(float(np.abs(omega - start).max(initial=0.0)), op=MPI.MAX)
+        grown = problem.mesh.comm.allreduce(float(np.abs(omega - start).max(initial=0.0)),
+                                            op=MPI.MAX)
         if grown <= tolerance:  # nothing snaps here: the passes cannot take the path on
-            p.w.x.array[:] = w_n
-            s.lam = lam_n
+            problem.w.x.array[:] = w_n
+            solver.lam = lam_n
             return None
         # the state is in equilibrium with the last pass's history, which is committed
-        p.kappa_lower.x.array[:] = history
-        p.kappa_upper.x.array[:] = history
-        p.update()
+        problem.kappa_lower.x.array[:] = history
+        problem.kappa_upper.x.array[:] = history
+        problem.update()
         res.iterations = spent
         log.warning("an unstable jump at grip %.4g m (%d passes)", lam_n, _ + 1)
-        return StepOutcome("jump", 0.0, res, cuts, s.released() if p.release_form else 0.0)
+        released = solver.released() if problem.release_form else 0.0
+        return StepOutcome("jump", 0.0, res, cuts, released)
 
     def _handover(self, mode: str, reason: str) -> str | None:
         """The control to go on with after a cut (None: the same; "stop": none)."""
         st, size = self.settings, self.sizes[mode]
         if mode == "dissipation" and size < 1e-2 * st.switch_release:
             # nothing releases nearby: an arrested crack reloads elastically
-            if self.s.c is None:
+            if self.solver.c is None:
                 return "stop"
             self.sizes["opening"] = max(self.last_opening, st.min_step)
             return "opening"
@@ -253,7 +255,7 @@ class DissipationPath:
             return f"the opening step released {released:.3g} > release_cap"
         if mode == "dissipation" and self._travel and size > 2 * st.switch_release:
             recent = np.abs(np.diff(self._travel[-6:]))
-            jump = abs(self.s.lam - lam_n)
+            jump = abs(self.solver.lam - lam_n)
             if recent.size and jump > st.grip_jump * recent.max() + 1e-12:
                 return f"the grip jumped by {jump:.3g} m (another branch)"
         return ""
@@ -265,11 +267,11 @@ class DissipationPath:
             return
         (w1, lam1, size1), (w0, lam0, _) = self._trail[-1], self._trail[-2]
         ratio = size / size1
-        self.p.w.x.array[:] = w1 + ratio * (w1 - w0)
-        self.s.lam = lam1 + ratio * (lam1 - lam0)
-        if not self.p.min_jacobian() > 0:
-            self.p.w.x.array[:] = w_n
-            self.s.lam = lam_n
+        self.problem.w.x.array[:] = w1 + ratio * (w1 - w0)
+        self.solver.lam = lam1 + ratio * (lam1 - lam0)
+        if not self.problem.min_jacobian() > 0:
+            self.problem.w.x.array[:] = w_n
+            self.solver.lam = lam_n
 
     def accepted(self, outcome: StepOutcome, opening_increment: float) -> None:
         """After the caller committed the step: the next step's control and size."""
@@ -277,13 +279,13 @@ class DissipationPath:
         log.debug("%s step %.3g taken: %d iterations, %d cuts, released %.3g, mismatch %.2g",
                   outcome.mode, outcome.size, outcome.result.iterations, outcome.cuts,
                   outcome.released, outcome.result.history_mismatch)
-        self._travel = (self._travel + [self.s.lam])[-7:]
+        self._travel = (self._travel + [self.solver.lam])[-7:]
         mode, n = outcome.mode, outcome.result.iterations
         if mode == "jump":
             self._trail.clear()
             return
         if mode == "dissipation":
-            self._trail = (self._trail + [(self.p.w.x.array.copy(), self.s.lam,
+            self._trail = (self._trail + [(self.problem.w.x.array.copy(), self.solver.lam,
                                            outcome.size)])[-2:]
             if opening_increment > 0:
                 self.last_opening = opening_increment

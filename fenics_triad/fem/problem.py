@@ -65,9 +65,9 @@ def crack_band_ratio(msh, h_ref: float, band_cells=None, normal_axis=None):
 
 def _broken(damage, cap):
     """UFL condition: every damage mechanism present is at the cap (None: never)."""
-    om, omu = damage
-    vals = ([om] if om is not None else []) + [o for o in omu if o is not None]
-    if om is None or len(vals) < 1 + len(omu):  # an undamageable part never breaks
+    omega_m, omega_mu = damage
+    vals = ([omega_m] if omega_m is not None else []) + [o for o in omega_mu if o is not None]
+    if omega_m is None or len(vals) < 1 + len(omega_mu):  # an undamageable part never breaks
         return None
     low = vals[0]
     for o in vals[1:]:
@@ -76,9 +76,9 @@ def _broken(damage, cap):
 
 
 def _capped(damage, cap):
-    om, omu = damage
-    return (None if om is None else ufl.min_value(om, cap),
-            [None if o is None else ufl.min_value(o, cap) for o in omu])
+    omega_m, omega_mu = damage
+    return (None if omega_m is None else ufl.min_value(omega_m, cap),
+            [None if o is None else ufl.min_value(o, cap) for o in omega_mu])
 
 
 def _where(broken, value, broken_value):
@@ -172,46 +172,46 @@ class TriadProblem:
                 self._drive_expr = compat.expression(ufl.as_vector(drive), self.q_points)
             else:
                 kappa = self.kappa_trial
-            dmg = model.damage(kappa, r, measure)
-            dmg_t = _capped(dmg, cap)
+            damage = model.damage(kappa, r, measure)
+            damage_t = _capped(damage, cap)
             # a point where every mechanism is at the cap is broken (below). IMPL-EX: by
             # the history in the forms; implicit: by the step's start, so the condition
             # does not depend on the state it switches
-            dmg_n = _capped(model.damage(self.kappa_old, r, measure), cap)
-            self.broken = _broken(dmg_n if scheme == "implicit" else dmg_t, cap)
+            damage_n = _capped(model.damage(self.kappa_old, r, measure), cap)
+            self.broken = _broken(damage_n if scheme == "implicit" else damage_t, cap)
             if scheme != "implicit":
                 kappa_impl = model.history_update(self.H, self.kappa_old)
                 if self.broken is not None:  # a broken point keeps its history
                     kappa_impl = ufl.conditional(self.broken, self.kappa_trial, kappa_impl)
                 self._kappa_expr = compat.expression(kappa_impl, self.q_points)
-            om, omu = model.damage(self._kappa_eval, r, measure)
+            omega_m, omega_mu = model.damage(self._kappa_eval, r, measure)
             self._damage_expr = compat.expression(
-                ufl.as_vector([om if om is not None else 0.0]
-                              + [o if o is not None else 0.0 for o in omu]), self.q_points)
+                ufl.as_vector([omega_m if omega_m is not None else 0.0]
+                              + [o if o is not None else 0.0 for o in omega_mu]), self.q_points)
             if release is not False and scheme == "implicit":
                 # the secant energy the step's damage growth releases at the current state
                 # (dissipation control's constraint) and its derivative
-                rel = model.release(self.H, dmg_n, dmg_t)
+                rel = model.release(self.H, damage_n, damage_t)
                 if self.release_region is not None:
                     rel = self.release_region * rel
                 self.release_form = compat.form(rel * self.dx)
                 self.release_gradient = compat.form(
                     ufl.derivative(rel * self.dx, self.w, ufl.TestFunction(self.W)))
         else:
-            dmg = dmg_t = (None, [None] * K)
+            damage = damage_t = (None, [None] * K)
             self.broken = None
         # the secant energy's damage is kappa_trial's: the step's bookkeeping evaluates it
         # at the histories of both ends (implicit: the forms' history depends on u)
-        dmg_psi, broken_psi = dmg_t, self.broken
+        damage_psi, broken_psi = damage_t, self.broken
         if nh and scheme == "implicit":
-            dmg_psi = _capped(model.damage(self.kappa_trial, r, measure), damage_cap)
-            broken_psi = _broken(dmg_psi, damage_cap)
-        self.damage = dmg
+            damage_psi = _capped(model.damage(self.kappa_trial, r, measure), damage_cap)
+            broken_psi = _broken(damage_psi, damage_cap)
+        self.damage = damage
         # Residual and tangent share the capped damage (a residual stiffness of 1 - cap,
         # Abaqus' DMAX): with damage at exactly 1 a node inside a broken band floats and
         # the plane-stress e33 of a broken cell drifts (T_33 = 0 for any e33), so Newton's
         # updates there are unbounded.
-        self.T = model.stress(self.H, dmg_t)
+        self.T = model.stress(self.H, damage_t)
         dw = ufl.TestFunction(self.W)
         dH = ufl.derivative(self.H, self.w, dw)
         work = ufl.inner(self.T, dH)
@@ -235,9 +235,9 @@ class TriadProblem:
         # secant energy per unit thickness (J/m), the matrix's and the yarns': the stored
         # energy where a potential exists; damage growing at a fixed state releases it (the
         # dissipation). Per owned cell (a DG0 test function), to tell it by place
-        psi = 0.5 * ufl.inner(model.stress(self.H, dmg_psi), self.H)
+        psi = 0.5 * ufl.inner(model.stress(self.H, damage_psi), self.H)
         psi_m = 0.5 * model.params.volume_fraction.matrix * ufl.inner(
-            model.matrix_stress(self.H, dmg_psi[0]), self.H)
+            model.matrix_stress(self.H, damage_psi[0]), self.H)
         psi_m, psi_y = (_where(broken_psi, psi_m, lambda: 0.5 * ufl.inner(self._T_res, self._eps)),
                         _where(broken_psi, psi - psi_m, lambda: 0.0))
         self.stored_energy_form = None
@@ -488,13 +488,13 @@ class TriadProblem:
     def _build_output_expr(self):
         m = self.model
         if self.has_history:
-            om, omu = m.damage(self.kappa_old, 1.0 if self.band_ratio is None
+            omega_m, omega_mu = m.damage(self.kappa_old, 1.0 if self.band_ratio is None
                                else self.band_ratio, self.measure)
         else:
-            om, omu = None, [None] * len(m.triads)
+            omega_m, omega_mu = None, [None] * len(m.triads)
         s = self.cauchy_stress()
-        vals = [om if om is not None else 0.0, m.max_yarn_damage(omu), m.mean_yarn_damage(omu),
-                s[0, 0], s[1, 1]]
+        vals = [omega_m if omega_m is not None else 0.0, m.max_yarn_damage(omega_mu),
+                m.mean_yarn_damage(omega_mu), s[0, 0], s[1, 1]]
         return compat.expression(ufl.as_vector(vals), self.q_points)
 
     OUTPUT_NAMES = ("omega_matrix", "omega_yarn_max", "omega_yarn_mean", "sigma_xx_Pa",

@@ -39,26 +39,26 @@ def write_scene(out: Path, scene: dict, comm) -> None:
     comm.Barrier()
 
 
-def write(out: Path, gt, run) -> None:
+def write(out: Path, gap_test, run) -> None:
     """This rank's checkpoint of a run (a :class:`~fenics_triad.gaptest.GapTestRun`):
     the problem's state arrays, the grip, the side load's scale, and the run's record
     and arrays."""
-    arrays = dict(gt.problem.state_arrays(), lam=np.array(gt.solver.lam),
-                  sigma_scale=np.array(float(gt.sigma_scale.value)),
-                  ranks=np.array(gt.comm.size), midpoints=_midpoints(gt))
+    arrays = dict(gap_test.problem.state_arrays(), lam=np.array(gap_test.solver.lam),
+                  sigma_scale=np.array(float(gap_test.sigma_scale.value)),
+                  ranks=np.array(gap_test.comm.size), midpoints=_midpoints(gap_test))
     arrays.update(run.checkpoint_arrays())
     meta = json.dumps(run.checkpoint_meta())
-    path = _dir(out) / f"rank{gt.comm.rank}.npz"
+    path = _dir(out) / f"rank{gap_test.comm.rank}.npz"
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, meta=np.array(meta), **arrays)
     tmp.replace(path)
 
 
-def _midpoints(gt) -> np.ndarray:
+def _midpoints(gap_test) -> np.ndarray:
     """Midpoints of this rank's cells, ghosts included, in local order."""
     from dolfinx import mesh as dmesh
 
-    msh = gt.mesh
+    msh = gap_test.mesh
     imap = msh.topology.index_map(msh.topology.dim)
     cells = np.arange(imap.size_local + imap.num_ghosts, dtype=np.int32)
     return dmesh.compute_midpoints(msh, msh.topology.dim, cells)
@@ -106,24 +106,24 @@ def read(out: Path, scene: dict, comm) -> dict:
     return data
 
 
-def restore(data: dict, gt, run) -> None:
+def restore(data: dict, gap_test, run) -> None:
     """Set the problem, the grip, the side load and the run from a checkpoint read by
     :func:`read` (InputError on every rank if it does not fit this mesh partition)."""
-    p, s = gt.problem, gt.solver
+    p, s = gap_test.problem, gap_test.solver
     # the same cells in the same local order on every rank (equal sizes alone would let
     # another partition through)
-    here = _midpoints(gt)
+    here = _midpoints(gap_test)
     saved_here = data.get("midpoints")
-    if saved_here is None and gt.comm.size == 1:  # written before midpoints were kept
+    if saved_here is None and gap_test.comm.size == 1:  # written before midpoints were kept
         saved_here = here
     same = (saved_here is not None and saved_here.shape == here.shape
             and data["w"].shape == p.w.x.array.shape
             and np.allclose(saved_here, here, rtol=0.0, atol=1e-12))  # m
-    _collective(gt.comm, None if same else InputError(
-        "--restart", f"the checkpoint's mesh partition differs on rank {gt.comm.rank}",
+    _collective(gap_test.comm, None if same else InputError(
+        "--restart", f"the checkpoint's mesh partition differs on rank {gap_test.comm.rank}",
         None))
     run.restore(json.loads(str(data["meta"])),
                 {k: v for k, v in data.items() if k.startswith(("saved_", "cells_"))})
     p.set_state_arrays({k: data[k] for k in p.state_arrays()})
     s.lam = float(data["lam"])
-    gt.sigma_scale.value = float(data["sigma_scale"])
+    gap_test.sigma_scale.value = float(data["sigma_scale"])

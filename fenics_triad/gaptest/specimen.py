@@ -308,11 +308,11 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                 print(f"{out}: the run is complete; nothing to restart", file=sys.stderr)
             return done
     # every check (scene, parameters, mesh) comes before anything in out_dir is touched
-    gt = GapTest(scene, comm, triads=triads)
+    gap_test = GapTest(scene, comm, triads=triads)
     lock = DirectoryLock(out, comm)
     out = prepare_directory(out_dir, comm, keep=restart)
-    run = GapTestRun(gt, out, wall0, progress=progress, checkpoint_data=ckpt)
-    p, s = gt.problem, gt.solver
+    run = GapTestRun(gap_test, out, wall0, progress=progress, checkpoint_data=ckpt)
+    p, s = gap_test.problem, gap_test.solver
     load = scene["loading"]
     completed, reason = False, ""
     stop_mode = None  # the tangent's critical mode where the solver stopped
@@ -321,7 +321,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
         if load["sigma_xx"]:
             n = load["ramp_steps"]
             for i in range(run.state.ramp_done + 1, n + 1):
-                gt.sigma_scale.value = i / n
+                gap_test.sigma_scale.value = i / n
                 p.extrapolate(0.0)
                 res = s.solve(0.0, "grip")
                 if not res.converged:
@@ -332,16 +332,16 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                 run.commit("ramp", res, 0.0, 0)
                 run.state.ramp_done = i
                 run.save_checkpoint()
-        if gt.path_settings is not None:
-            reason = _dissipation_phase(gt, run)
+        if gap_test.path_settings is not None:
+            reason = _dissipation_phase(gap_test, run)
         else:
-            reason = _opening_phase(gt, run)
+            reason = _opening_phase(gap_test, run)
         completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
         if max(run.state.coarse_omega) >= scene["solver"]["damage_cap"]:
             reason += "; cells wider than h_ref had ruptured (unregularised)"
-        stop_mode = _critical_mode(gt, run.saved)
+        stop_mode = _critical_mode(gap_test, run.saved)
         if stop_mode is not None:
             reason += f"; at the last converged step {stop_mode.describe()}"
     except KeyboardInterrupt:
@@ -362,13 +362,13 @@ class GapTestRun:
     :meth:`commit` books a converged step; :meth:`summary` gives the figures so far.
     """
 
-    def __init__(self, gt: GapTest, out: Path, wall0: float, progress=None,
+    def __init__(self, gap_test: GapTest, out: Path, wall0: float, progress=None,
                  checkpoint_data=None):
-        self.gt, self.out, self.progress = gt, out, progress
-        scene = gt.scene
+        self.gap_test, self.out, self.progress = gap_test, out, progress
+        scene = gap_test.scene
         self.H0 = scene["geometry"]["thickness"]
         self.C0 = scene["geometry"]["notch_length"]
-        p = gt.problem
+        p = gap_test.problem
         self.state = RunState()
         #: the previous step's unknowns and history (the P_max frame, the predictor)
         self.saved: dict[str, np.ndarray] = {}
@@ -380,16 +380,16 @@ class GapTestRun:
                                                         dissipated=np.zeros_like(psi_cells))
         self.wall0 = wall0
         if checkpoint_data is not None:
-            checkpoint.restore(checkpoint_data, gt, self)
+            checkpoint.restore(checkpoint_data, gap_test, self)
             self.wall0 -= self.state.wall_s  # wall time and factorisations over every run
         else:
-            checkpoint.write_scene(out, scene, gt.comm)
+            checkpoint.write_scene(out, scene, gap_test.comm)
         self.factorised_before = self.state.factorisations
         self.writer = ResultWriter(out, p, scene["output"]["fields"],
                                    scene["output"]["fields_every"],
                                    continue_at=self.state.step if checkpoint_data is not None
                                    else None)
-        self.regions = _Regions(gt.mesh, scene["mesh"], self.H0, self.C0 / 2)
+        self.regions = _Regions(gap_test.mesh, scene["mesh"], self.H0, self.C0 / 2)
         if self.cells:
             self.writer.add_cell_field(
                 "dissipated_energy_J_m3",
@@ -416,19 +416,19 @@ class GapTestRun:
 
     def save_checkpoint(self, arrays=None) -> None:
         self.saved.update(arrays or {})
-        checkpoint.write(self.out, self.gt, self)
+        checkpoint.write(self.out, self.gap_test, self)
 
     # -- energy -------------------------------------------------------------------------
     def _stored(self, w=None, kappa=None):
         """Secant energy (J) per owned cell at state w and history kappa (None: the
         current ones); None for an elastic model without a potential."""
-        p = self.gt.problem
+        p = self.gap_test.problem
         with p.temporarily(w=w, kappa_trial=kappa if p.has_history else None):
             psi = p.secant_energy_cells()
         return None if psi is None else psi * self.H0
 
     def _total(self, c) -> float:
-        return self.gt.comm.allreduce(float(c.sum()), op=MPI.SUM)
+        return self.gap_test.comm.allreduce(float(c.sum()), op=MPI.SUM)
 
     def _book_energy(self, res_jump: bool, resolved: bool, unsettled: bool) -> bool:
         """Advance the history and book the step's energy; return whether it was an
@@ -442,12 +442,13 @@ class GapTestRun:
         W_ext - delta psi, which must not be negative (counted apart); per cell, in
         proportion to what its ends release there.
         """
-        gt, p, s, e = self.gt, self.gt.problem, self.gt.solver, self.energy
-        sxx = gt.scene["loading"]["sigma_xx"]
+        gap_test, p, s, e = self.gap_test, self.gap_test.problem, self.gap_test.solver, self.energy
+        sxx = gap_test.scene["loading"]["sigma_xx"]
         jump = res_jump
         external_n = e.external
         P_eq = s.reaction() * self.H0
-        side_force, travel = float(gt.sigma_scale.value) * sxx * self.H0, gt.clip_travel()
+        side_force = float(gap_test.sigma_scale.value) * sxx * self.H0
+        travel = gap_test.clip_travel()
         e.external += 0.5 * (e.P_eq + P_eq) * (s.lam - self.state.lam_prev) \
             + 0.5 * (e.side_force + side_force) * (travel - e.travel)
         e.P_eq, e.side_force, e.travel = P_eq, side_force, travel
@@ -458,7 +459,7 @@ class GapTestRun:
         # equilibrium, where Newton inverts cells); the next step's passes go on from it
         p.advance(equilibrium=unsettled)
         psi_c = self._stored()
-        psi = self._total(psi_c) if gt.model.has_potential else math.nan
+        psi = self._total(psi_c) if gap_test.model.has_potential else math.nan
         if p.has_history:
             ends_c = (self.cells["stored"] - self._stored(w=w_n),
                       self._stored(kappa=kappa_n) - psi_c)
@@ -480,12 +481,12 @@ class GapTestRun:
             e.least_jump_release = min(e.least_jump_release, released)
             e.jumps += 1
         elif p.has_history:
-            e.dissipated += 0.5 * sum(ends) if gt.model.has_potential else math.nan
+            e.dissipated += 0.5 * sum(ends) if gap_test.model.has_potential else math.nan
         if p.has_history:
             # per cell: the trapezoid; a jump's release in proportion to its ends' there.
             # Without a potential the secant energy's release (no balance to close)
             release = 0.5 * (ends_c[0] + ends_c[1])
-            if jump and gt.model.has_potential:
+            if jump and gap_test.model.has_potential:
                 share = np.maximum(release, 0.0)
                 release = released * share / max(self._total(share), 1e-300)
             self.cells["dissipated"] += release
@@ -506,8 +507,8 @@ class GapTestRun:
 
     def _commit(self, phase, res, err, cuts, passes, jump, unsettled, control,
                 resolved) -> float:
-        gt, p, s, st = self.gt, self.gt.problem, self.gt.solver, self.state
-        comm = gt.comm
+        gap_test, p, s, st = self.gap_test, self.gap_test.problem, self.gap_test.solver, self.state
+        comm = gap_test.comm
         jump = self._book_energy(jump, resolved, unsettled)
         st.step += 1
         P = s.reaction() * self.H0
@@ -522,22 +523,23 @@ class GapTestRun:
             else:
                 st.work += P * (s.lam - st.lam_max)
             st.lam_max = s.lam
-        om = oy = 0.0
-        dmg = None
+        omega_m = omega_y = 0.0
+        omega = None
         if p.has_history:
-            dmg = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gt.model.triads))
-            om = comm.allreduce(float(dmg[:, 0].max()) if dmg.size else 0.0, op=MPI.MAX)
-            oy = comm.allreduce(float(dmg[:, 1:].max()) if dmg.size else 0.0, op=MPI.MAX)
-            if gt.coarse is not None:
-                _watch_coarse_cells(gt, dmg, st)
-        tips = self.regions.crack_tips(dmg) if p.has_history else (0.0, 0.0)
+            omega = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gap_test.model.triads))
+            omega_m = comm.allreduce(float(omega[:, 0].max()) if omega.size else 0.0, op=MPI.MAX)
+            omega_y = comm.allreduce(float(omega[:, 1:].max()) if omega.size else 0.0, op=MPI.MAX)
+            if gap_test.coarse is not None:
+                _watch_coarse_cells(gap_test, omega, st)
+        tips = self.regions.crack_tips(omega) if p.has_history else (0.0, 0.0)
         e = self.energy
         row = dict(step=st.step, phase=phase, control=control or st.mode or "grip",
                    displacement_m=s.lam, force_N=P, crack_left_m=tips[0],
-                   crack_right_m=tips[1], crack_opening_m=gt.notch_opening(),
-                   sigma_xx_Pa=float(gt.sigma_scale.value) * gt.scene["loading"]["sigma_xx"],
-                   newton_iterations=res.iterations, cuts=cuts, max_omega_matrix=om,
-                   max_omega_yarn=oy, work_J=st.work, work_path_J=st.work_path,
+                   crack_right_m=tips[1], crack_opening_m=gap_test.notch_opening(),
+                   sigma_xx_Pa=float(gap_test.sigma_scale.value)
+                   * gap_test.scene["loading"]["sigma_xx"],
+                   newton_iterations=res.iterations, cuts=cuts, max_omega_matrix=omega_m,
+                   max_omega_yarn=omega_y, work_J=st.work, work_path_J=st.work_path,
                    external_work_J=e.external, stored_energy_J=e.stored,
                    dissipated_J=e.dissipated, implex_error=err, staggers=passes,
                    unstable_jump=int(jump), wall_s=time.perf_counter() - self.wall0)
@@ -547,11 +549,11 @@ class GapTestRun:
         self.writer.row(row)
         n = st.step
         stage = False
-        if om > 0 and st.first_matrix is None:
+        if omega_m > 0 and st.first_matrix is None:
             st.first_matrix, stage = n, True
-        if oy >= 0.99 and st.first_rupture is None:
+        if omega_y >= 0.99 and st.first_rupture is None:
             st.first_rupture, stage = n, True
-        if st.P_d is None and om > 0 and P < st.P_prev and phase == "opening":
+        if st.P_d is None and omega_m > 0 and P < st.P_prev and phase == "opening":
             st.P_d = st.P_prev
         if P > st.P_max:
             st.P_max, st.step_Pmax, st.W_Pmax = P, n, st.work
@@ -572,20 +574,21 @@ class GapTestRun:
 
     # -- the result ---------------------------------------------------------------------
     def summary(self, completed: bool, reason: str) -> dict:
-        gt, st, e, sol = self.gt, self.state, self.energy, self.gt.scene["solver"]
+        gap_test, st, e, sol = self.gap_test, self.state, self.energy, self.gap_test.scene["solver"]
         C0H0 = self.C0 * self.H0
         return dict(P_max_N=st.P_max, P_d_N=st.P_d,
                     G_f_J_m2=st.work / C0H0, W_J=st.work,
                     G_f_path_J_m2=st.work_path / C0H0, W_path_J=st.work_path,
                     W_to_P_max_J=st.W_Pmax, grip_travel_max_m=st.lam_max,
-                    sigma_xx_Pa=gt.scene["loading"]["sigma_xx"], completed=completed,
+                    sigma_xx_Pa=gap_test.scene["loading"]["sigma_xx"], completed=completed,
                     stop_reason=reason, n_steps=st.step, n_newton=st.n_newton,
-                    n_dofs=gt.n_dofs, wall_s=time.perf_counter() - self.wall0, jit_s=gt.jit_s,
-                    n_factorisations=self.factorised_before + gt.solver.n_factorisations,
+                    n_dofs=gap_test.n_dofs, wall_s=time.perf_counter() - self.wall0,
+                    jit_s=gap_test.jit_s,
+                    n_factorisations=self.factorised_before + gap_test.solver.n_factorisations,
                     step_P_max=st.step_Pmax, step_first_matrix_damage=st.first_matrix,
-                    step_first_yarn_rupture=st.first_rupture, h_ref_m=gt.h_ref,
+                    step_first_yarn_rupture=st.first_rupture, h_ref_m=gap_test.h_ref,
                     scheme=sol["scheme"], control=sol["control"],
-                    strain=gt.scene["model"]["strain"], external_work_J=e.external,
+                    strain=gap_test.scene["model"]["strain"], external_work_J=e.external,
                     stored_energy_J=e.stored, dissipated_J=e.dissipated,
                     energy_balance_error=e.balance_error(),
                     energy_released_in_jumps_J=e.released_in_jumps,
@@ -602,7 +605,7 @@ class GapTestRun:
             self.writer.fields(float(self.state.step))
         result = self.summary(completed, reason)
         result["stop_mode"] = None if stop_mode is None else dataclasses.asdict(stop_mode)
-        result["run"] = run_info(self.gt.comm)
+        result["run"] = run_info(self.gap_test.comm)
         bad = non_finite({k: result[k] for k in RESULT_FIGURES})
         if bad:  # an overflow is never a result
             result.update(completed=False, stop_reason=f"non-finite result ({bad})")
@@ -611,16 +614,16 @@ class GapTestRun:
         return result
 
 
-def _critical_mode(gt: GapTest, saved: dict):
+def _critical_mode(gap_test: GapTest, saved: dict):
     """The tangent's critical mode at the last converged state of an implicit run (None
     for the other schemes, whose forms hold a history of their own, or before a step)."""
-    p = gt.problem
+    p = gap_test.problem
     if p.scheme != "implicit" or not saved:
         return None
     p.set_state_arrays(dict(w=saved["w"], kappa_old=saved.get("kappa")))
     if p.has_history:
         p.free_history()
-    return gt.solver.critical_mode()
+    return gap_test.solver.critical_mode()
 
 
 class _Regions:
@@ -649,11 +652,11 @@ class _Regions:
         self.volume = vec.array_r[compat.cell_dofs(V0)[:n, 0]] * thickness  # m^3
         vec.destroy()
 
-    def crack_tips(self, dmg: np.ndarray) -> tuple[float, float]:
+    def crack_tips(self, omega: np.ndarray) -> tuple[float, float]:
         """Crack length (m) from each notch tip, left and right: the farthest crack-row
         cell whose matrix is cracked (damage >= 0.9 at every point; yarns may still
         bridge it), its midpoint's distance from the tip; 0 where none is."""
-        d = dmg.reshape(self.n_cells, -1, dmg.shape[1])[: self.row.size]
+        d = omega.reshape(self.n_cells, -1, omega.shape[1])[: self.row.size]
         broken = self.row & (d[..., 0].min(axis=1) >= 0.9)
         out = []
         for side in (-1.0, 1.0):
@@ -678,22 +681,22 @@ class _Regions:
                     dissipated_by_distance_row_J=[float(v) for v in rows])
 
 
-def _watch_coarse_cells(gt: GapTest, dmg, state) -> None:
+def _watch_coarse_cells(gap_test: GapTest, omega, state) -> None:
     """Largest matrix and yarn damage in cells wider than h_ref (state.coarse_omega);
     warn once when one ruptures there: the band cannot regularise it (r would exceed 1),
     so that crack dissipates what its cell size makes it, and its snap-back may stop the
-    solve. ``dmg``: damage per local quadrature point, cell by cell."""
-    comm = gt.comm
-    local = dmg.reshape(gt.coarse.size, -1, dmg.shape[1])[gt.coarse]
+    solve. ``omega``: damage per local quadrature point, cell by cell."""
+    comm = gap_test.comm
+    local = omega.reshape(gap_test.coarse.size, -1, omega.shape[1])[gap_test.coarse]
     worst = [comm.allreduce(float(v.max()) if v.size else 0.0, op=MPI.MAX)
              for v in (local[..., 0], local[..., 1:])]
     before = state.coarse_omega
     state.coarse_omega = [max(a, b) for a, b in zip(before, worst, strict=True)]
-    cap = gt.scene["solver"]["damage_cap"]
+    cap = gap_test.scene["solver"]["damage_cap"]
     if max(before) < cap <= max(worst):
         log.warning("damage reached the cap at step %d in cells wider than h_ref = %.3g m "
                     "(outside the crack band): not regularised; refine mesh.far_size or "
-                    "widen mesh.band_height", state.step, gt.h_ref)
+                    "widen mesh.band_height", state.step, gap_test.h_ref)
 
 
 def _finish_jump(s, p, target, mode, sol, res, err):
@@ -728,9 +731,9 @@ def _finish_jump(s, p, target, mode, sol, res, err):
     return res, err, passes
 
 
-def _opening_phase(gt: GapTest, run: GapTestRun) -> str:
-    p, s = gt.problem, gt.solver
-    sol, state = gt.scene["solver"], run.state
+def _opening_phase(gap_test: GapTest, run: GapTestRun) -> str:
+    p, s = gap_test.problem, gap_test.solver
+    sol, state = gap_test.scene["solver"], run.state
     if state.mode is None:
         state.mode = "opening" if sol["control"] == "crack_opening" else "grip"
     if state.tau is None:  # a fresh start (a restart brings its controller state)
@@ -835,23 +838,23 @@ def _opening_phase(gt: GapTest, run: GapTestRun) -> str:
         state.opening_steps += 1
         state.hold_passes = by_jump_rule and (held or stag_cut < math.inf)
         run.save_checkpoint()
-        reason = _end_of_step(gt, state, P)
+        reason = _end_of_step(gap_test, state, P)
         if reason:
             return reason
     raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")
 
 
-def _end_of_step(gt: GapTest, state, P: float) -> str | None:
+def _end_of_step(gap_test: GapTest, state, P: float) -> str | None:
     """Why the run ends after a converged step at force P, or None: separation (the force
     below solver.stop_force_fraction of P_max after the peak and a yarn rupture), or the
     grip travel. Raises SolverStopped where the travel ends a run that could separate."""
-    sol, load, lam = gt.scene["solver"], gt.scene["loading"], gt.solver.lam
+    sol, load, lam = gap_test.scene["solver"], gap_test.scene["loading"], gap_test.solver.lam
     if state.P_max > 0 and state.step_Pmax < state.step and \
             P < sol["stop_force_fraction"] * state.P_max and \
             state.first_rupture is not None:
         return "separation"
     if abs(lam) > load["max_grip_travel"]:
-        e = gt.model.effects
+        e = gap_test.model.effects
         if not (e.yarn_axial_damage or e.yarn_transverse_damage):
             # intact yarns bridge any crack: separation is impossible, the travel ends it
             return "grip travel reached"
@@ -860,13 +863,13 @@ def _end_of_step(gt: GapTest, state, P: float) -> str | None:
     return None
 
 
-def _dissipation_phase(gt: GapTest, run: GapTestRun) -> str:
+def _dissipation_phase(gap_test: GapTest, run: GapTestRun) -> str:
     """Opening phase under dissipation control (solver.control = "dissipation"): opening
     control until a step releases solver.release_switch of the ligament's fracture energy,
     then steps of released secant energy (fem/pathfollow.py), back to opening control where a
     crack arrests, and the last of the ligament under grip control."""
-    s, sol, state = gt.solver, gt.scene["solver"], run.state
-    path = DissipationPath(s, gt.path_settings, perturb=gt.break_symmetry)
+    s, sol, state = gap_test.solver, gap_test.scene["solver"], run.state
+    path = DissipationPath(s, gap_test.path_settings, perturb=gap_test.break_symmetry)
     if state.path is not None:  # a restart
         path.restore(state.path, run.saved)
     while state.opening_steps < sol["max_steps"]:
@@ -890,7 +893,7 @@ def _dissipation_phase(gt: GapTest, run: GapTestRun) -> str:
         state.opening_steps += 1
         state.mode, state.path = path.mode, path.state()
         run.save_checkpoint(path.trail_arrays())
-        reason = _end_of_step(gt, state, P)
+        reason = _end_of_step(gap_test, state, P)
         if reason:
             return reason
     raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import ufl
 
-from . import damage as dmg
+from . import damage as laws
 from .elasticity import LocalStiffness, isotropic_stress, transversely_isotropic
 from .knit import Triads, plain_jersey
 from .parameters import Parameters, load_parameters
@@ -160,12 +160,12 @@ class TriadComposite:
     def driving_strains(self, H) -> list:
         """The strains that drive damage: eps_m^+ (13), eps_N (4), eps_T (17) per triad."""
         e = self.effects
-        out = [dmg.max_principal_strain(H, self.plane)] if e.matrix_damage else []
+        out = [laws.max_principal_strain(H, self.plane)] if e.matrix_damage else []
         proj = [triad_projections(H, *f) for f in self._frames]
         if e.yarn_axial_damage:
             out += [p[0] for p in proj]
         if e.yarn_transverse_damage:
-            out += [dmg.transverse_strain(p[1], p[2]) for p in proj]
+            out += [laws.transverse_strain(p[1], p[2]) for p in proj]
         return out
 
     def history_update(self, H, kappa_old):
@@ -186,23 +186,23 @@ class TriadComposite:
         i = 0
         omega_m = None
         if e.matrix_damage:
-            omega_m = dmg.matrix_damage(kappa[0], p.matrix, *band, start=start("eps_m"))
+            omega_m = laws.matrix_damage(kappa[0], p.matrix, *band, start=start("eps_m"))
             i = 1
         omega_N = [None] * K
         if e.yarn_axial_damage:
-            omega_N = [dmg.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, *band,
+            omega_N = [laws.yarn_axial_damage(kappa[i + k], p.yarn_axial_damage, *band,
                                              stage=self.geometric_stage(k),
                                              start=start(f"eps_N{k + 1}"))
                        for k in range(K)]
             i += K
         omega_T = [None] * K
         if e.yarn_transverse_damage:
-            omega_T = [dmg.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage,
+            omega_T = [laws.yarn_transverse_damage(kappa[i + k], p.yarn_transverse_damage,
                                                   *band, stage=self.geometric_stage(k),
                                                   c=self.crack_path_ratio(k),
                                                   start=start(f"eps_T{k + 1}"))
                        for k in range(K)]
-        return omega_m, [dmg.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
+        return omega_m, [laws.yarn_damage(a, b) for a, b in zip(omega_N, omega_T)]
 
     def crack_path_ratio(self, k: int) -> float:
         """eps_N / eps_T of triad k on the crack band's path: the band opens in y, the
@@ -214,12 +214,12 @@ class TriadComposite:
         e_N, e_M, e_L = (float(v @ H @ v) for v in (n, m, l))
         return max(e_N, 0.0) / max(math.hypot(e_M, e_L), 1e-12)
 
-    def geometric_stage(self, k: int) -> dmg.GeometricStage | None:
+    def geometric_stage(self, k: int) -> laws.GeometricStage | None:
         """Triad k's axial stress under eq. (10), which its axial damage and crack band act
         on (None: eq. 11, or the stage off)."""
         if not (self.effects.geometric_stage and self.triads.geometric[k]):
             return None
-        return dmg.GeometricStage(self.params.yarn_geometric.eps_sw,
+        return laws.GeometricStage(self.params.yarn_geometric.eps_sw,
                                   float(self._C_geo.normal[0, 0] / self._C_yar.normal[0, 0]))
 
     # -- stress ----------------------------------------------------------------------
@@ -284,9 +284,9 @@ class TriadComposite:
         potential this is the dissipation of the growth at fixed strain; with the geometric
         stage it is still >= 0 and grows only with damage, so it can steer a path."""
         psi_m, psi = self.secant_energies(H)
-        (om_n, omu_n), (om, omu) = damage_n, damage
-        terms = [(om - om_n) * psi_m] if om is not None else []
-        terms += [(o - o_n) * p for o, o_n, p in zip(omu, omu_n, psi) if o is not None]
+        (omega_m_n, omega_mu_n), (omega_m, omega_mu) = damage_n, damage
+        terms = [(omega_m - omega_m_n) * psi_m] if omega_m is not None else []
+        terms += [(o - o_n) * p for o, o_n, p in zip(omega_mu, omega_mu_n, psi) if o is not None]
         return sum(terms[1:], terms[0]) if terms else ufl.as_ufl(0.0)
 
     def mean_yarn_damage(self, omega_mu):
