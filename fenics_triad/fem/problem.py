@@ -143,11 +143,75 @@ class TriadProblem:
         r = 1.0 if band_ratio is None else band_ratio
         self.band_ratio = band_ratio
 
-        nh = model.n_history
-        K = len(model.triads)
-        self.release_form = self.release_gradient = None
         # the cells whose release dissipation control measures (None: all of them)
         self.release_region = None if isinstance(release, bool) else release
+        damage, damage_t, damage_psi, broken_psi = self._history_forms(
+            quadrature_degree, r, damage_cap, release is not False)
+        self.damage = damage
+        # Residual and tangent share the capped damage (a residual stiffness of 1 - cap,
+        # Abaqus' DMAX): with damage at exactly 1 a node inside a broken band floats and
+        # the plane-stress e33 of a broken cell drifts (T_33 = 0 for any e33), so Newton's
+        # updates there are unbounded.
+        self.T = model.stress(self.H, damage_t)
+        dw = ufl.TestFunction(self.W)
+        dH = ufl.derivative(self.H, self.w, dw)
+        work = ufl.inner(self.T, dH)
+        # IMPL-EX: a point where every mechanism is at the cap is broken. It carries a
+        # residual stiffness on the linear strain instead of the damaged law on H: its
+        # finite-strain kinematics would be evaluated on cells that neighbours crush or
+        # invert (NaN for Hencky), though they carry nothing.
+        if self.broken is not None:
+            eps = _linear_strain(u, e33)
+            # PDMS alone as the residual material: a small form, and enough to keep the
+            # broken points' dofs regular
+            T_res = (1 - damage_cap) * isotropic_stress(model.params.matrix, eps)
+            work = ufl.conditional(self.broken, ufl.inner(T_res, ufl.derivative(eps, self.w, dw)),
+                                   work)
+            self._T_res, self._eps = T_res, eps
+        self.R_internal = work * self.dx
+        R = self.R_internal
+        if external is not None:
+            R = R - external(v)
+        J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
+        self._energy_forms(damage_psi, broken_psi)
+        self.residual = compat.form(R)
+        self.jacobian = compat.form(J)
+        self._output_expr = self._build_output_expr()
+        F2 = self.F
+        detF = F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0] if self.plane else ufl.det(F2)
+        # det F alone: which points are broken is known from the history (min_jacobian),
+        # and the damage laws in this kernel made it most of a Newton iteration's cost
+        self._jacobian_expr = compat.expression(detF, self.q_points)
+        self._damage_cap = damage_cap
+        self._damage_memo = []
+
+    def _energy_forms(self, damage_psi, broken_psi):
+        """The secant energy per owned cell, the matrix's and the yarns' (a DG0 test
+        function tells it by place): the stored energy where a potential exists; damage
+        growing at a fixed state releases it (the dissipation)."""
+        msh, model = self.mesh, self.model
+        # per unit thickness (J/m) in 2D
+        psi = 0.5 * ufl.inner(model.stress(self.H, damage_psi), self.H)
+        psi_m = 0.5 * model.params.volume_fraction.matrix * ufl.inner(
+            model.matrix_stress(self.H, damage_psi[0]), self.H)
+        psi_m, psi_y = (_where(broken_psi, psi_m, lambda: 0.5 * ufl.inner(self._T_res, self._eps)),
+                        _where(broken_psi, psi - psi_m, lambda: 0.0))
+        self.stored_energy_form = None
+        if model.has_potential or model.n_history:
+            V0 = compat.cell_vector_space(msh, 2)
+            v0 = ufl.TestFunction(V0)
+            self.stored_energy_form = compat.form((psi_m * v0[0] + psi_y * v0[1]) * self.dx)
+            self._psi_cells = fem_petsc.create_vector(self.stored_energy_form)
+            n_owned = msh.topology.index_map(msh.topology.dim).size_local
+            self._owned_cell_dofs = compat.cell_dofs(V0)[:n_owned, 0]
+
+    def _history_forms(self, quadrature_degree, r, damage_cap, release):
+        """The history's Quadrature functions and Expressions, and the damage in the forms:
+        (damage, capped damage, the secant energy's damage, its broken condition).
+        ``release``: also the release form and its derivative (implicit scheme)."""
+        msh, model, measure, scheme = self.mesh, self.model, self.measure, self.scheme
+        nh = model.n_history
+        self.release_form = self.release_gradient = None
         if nh:
             Q = compat.quadrature_space(msh, quadrature_degree, nh)
             self.kappa_old = fem.Function(Q, name="kappa_old")
@@ -188,7 +252,7 @@ class TriadProblem:
             self._damage_expr = compat.expression(
                 ufl.as_vector([omega_m if omega_m is not None else 0.0]
                               + [o if o is not None else 0.0 for o in omega_mu]), self.q_points)
-            if release is not False and scheme == "implicit":
+            if release and scheme == "implicit":
                 # the secant energy the step's damage growth releases at the current state
                 # (dissipation control's constraint) and its derivative
                 rel = model.release(self.H, damage_n, damage_t)
@@ -198,7 +262,7 @@ class TriadProblem:
                 self.release_gradient = compat.form(
                     ufl.derivative(rel * self.dx, self.w, ufl.TestFunction(self.W)))
         else:
-            damage = damage_t = (None, [None] * K)
+            damage = damage_t = (None, [None] * len(model.triads))
             self.broken = None
         # the secant energy's damage is kappa_trial's: the step's bookkeeping evaluates it
         # at the histories of both ends (implicit: the forms' history depends on u)
@@ -206,58 +270,7 @@ class TriadProblem:
         if nh and scheme == "implicit":
             damage_psi = _capped(model.damage(self.kappa_trial, r, measure), damage_cap)
             broken_psi = _broken(damage_psi, damage_cap)
-        self.damage = damage
-        # Residual and tangent share the capped damage (a residual stiffness of 1 - cap,
-        # Abaqus' DMAX): with damage at exactly 1 a node inside a broken band floats and
-        # the plane-stress e33 of a broken cell drifts (T_33 = 0 for any e33), so Newton's
-        # updates there are unbounded.
-        self.T = model.stress(self.H, damage_t)
-        dw = ufl.TestFunction(self.W)
-        dH = ufl.derivative(self.H, self.w, dw)
-        work = ufl.inner(self.T, dH)
-        # IMPL-EX: a point where every mechanism is at the cap is broken. It carries a
-        # residual stiffness on the linear strain instead of the damaged law on H: its
-        # finite-strain kinematics would be evaluated on cells that neighbours crush or
-        # invert (NaN for Hencky), though they carry nothing.
-        if self.broken is not None:
-            eps = _linear_strain(u, e33)
-            # PDMS alone as the residual material: a small form, and enough to keep the
-            # broken points' dofs regular
-            T_res = (1 - damage_cap) * isotropic_stress(model.params.matrix, eps)
-            work = ufl.conditional(self.broken, ufl.inner(T_res, ufl.derivative(eps, self.w, dw)),
-                                   work)
-            self._T_res, self._eps = T_res, eps
-        self.R_internal = work * self.dx
-        R = self.R_internal
-        if external is not None:
-            R = R - external(v)
-        J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
-        # secant energy per unit thickness (J/m), the matrix's and the yarns': the stored
-        # energy where a potential exists; damage growing at a fixed state releases it (the
-        # dissipation). Per owned cell (a DG0 test function), to tell it by place
-        psi = 0.5 * ufl.inner(model.stress(self.H, damage_psi), self.H)
-        psi_m = 0.5 * model.params.volume_fraction.matrix * ufl.inner(
-            model.matrix_stress(self.H, damage_psi[0]), self.H)
-        psi_m, psi_y = (_where(broken_psi, psi_m, lambda: 0.5 * ufl.inner(self._T_res, self._eps)),
-                        _where(broken_psi, psi - psi_m, lambda: 0.0))
-        self.stored_energy_form = None
-        if model.has_potential or nh:
-            V0 = compat.cell_vector_space(msh, 2)
-            v0 = ufl.TestFunction(V0)
-            self.stored_energy_form = compat.form((psi_m * v0[0] + psi_y * v0[1]) * self.dx)
-            self._psi_cells = fem_petsc.create_vector(self.stored_energy_form)
-            n_owned = msh.topology.index_map(msh.topology.dim).size_local
-            self._owned_cell_dofs = compat.cell_dofs(V0)[:n_owned, 0]
-        self.residual = compat.form(R)
-        self.jacobian = compat.form(J)
-        self._output_expr = self._build_output_expr()
-        F2 = self.F
-        detF = F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0] if self.plane else ufl.det(F2)
-        # det F alone: which points are broken is known from the history (min_jacobian),
-        # and the damage laws in this kernel made it most of a Newton iteration's cost
-        self._jacobian_expr = compat.expression(detF, self.q_points)
-        self._damage_cap = damage_cap
-        self._damage_memo = []
+        return damage, damage_t, damage_psi, broken_psi
 
     # -- the state: unknowns and history arrays ---------------------------------------
     #: the arrays that make a converged state (checkpoints, temporary evaluations)
