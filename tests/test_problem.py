@@ -77,3 +77,45 @@ def test_consistent_tangent_matches_finite_differences(scheme, measure):
     R[0].scale(1 / (2 * h))
     R[0].axpy(-1.0, Jd)
     assert R[0].norm() <= 1e-5 * Jd.norm()
+
+
+@pytest.mark.parametrize("thickness", ["plane_strain", "incompressible"])
+def test_thickness_hypothesis_in_the_forms(thickness):
+    """model.thickness: under an affine in-plane displacement (stretches a, b, shear c)
+    the problem's F_33 is 1 (plane strain) or 1 / det F_2D (incompressible) whatever the
+    e33 unknown, its stress is the material point's at the H with that H_33 (an
+    independent evaluation of the same law), and each e33 dof's residual is its own
+    equation's, E e33 |cell| (so e33 = 0 at the solution and the tangent stays regular)."""
+    from fenics_triad.model import material_point as mp
+
+    a, b, c = 0.12, -0.04, 0.03
+    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [[0, 0], [1, 1]], [3, 3])
+    model = TriadComposite(plane=True, thickness=thickness)
+    p = TriadProblem(msh, model, "hencky", scheme="implicit")
+    p.w.sub(0).interpolate(lambda x: np.vstack([a * x[0] + c * x[1], b * x[1]]))
+    e33 = -0.05  # what plane stress would turn into F_33 = exp(e33)
+    p.w.sub(1).interpolate(lambda x: np.full(x.shape[1], e33))
+    p.w.x.scatter_forward()
+    F33 = 1.0 if thickness == "plane_strain" else 1 / ((1 + a) * (1 + b))
+    n = msh.topology.index_map(msh.topology.dim).size_local
+    cells = np.arange(n, dtype=np.int32)
+    got = compat.eval_expression(compat.expression(ufl.as_vector(
+        [p.F[2, 2], p.T[0, 0], p.T[1, 1], p.T[2, 2], p.T[0, 1]]), p.q_points), msh, cells)
+    F2 = np.array([[1 + a, c], [0.0, 1 + b]])
+    lam, vec = np.linalg.eigh(F2.T @ F2)
+    H = np.zeros((3, 3))
+    H[:2, :2] = vec @ np.diag(0.5 * np.log(lam)) @ vec.T
+    H[2, 2] = np.log(F33)
+    T = mp.evaluate(H[None], triads=model.triads, effects=model.effects).stress[0]
+    np.testing.assert_allclose(got[:, 0], F33, rtol=1e-12)
+    np.testing.assert_allclose(got[:, 1:], np.tile([T[0, 0], T[1, 1], T[2, 2], T[0, 1]],
+                                                   (n, 1)), rtol=1e-8, atol=1e-6 * abs(T).max())
+    if thickness == "plane_strain":
+        assert abs(T[2, 2]) > 1e-3 * abs(T).max()  # a thickness stress, unlike plane stress
+    r = fem_petsc.assemble_vector(p.residual)
+    r.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    e33_dofs = p.W.sub(1).collapse()[1]
+    owned = np.asarray(e33_dofs)
+    owned = owned[owned < r.getLocalSize()]
+    E = model.params.matrix.E
+    np.testing.assert_allclose(r.array[owned], E * e33 / 18, rtol=1e-10)  # 18 cells

@@ -138,7 +138,7 @@ class TriadProblem:
         self.dx = ufl.Measure("dx", domain=msh, metadata=md)
         self.q_points = compat.quadrature_points(msh, quadrature_degree)
         self._q_weights = compat.quadrature_weights(msh, quadrature_degree)
-        self.F = ufl.variable(deformation_gradient(u, e33, measure))
+        self.F = ufl.variable(deformation_gradient(u, e33, measure, model.thickness))
         self.H = strain(self.F, measure, self.plane)
         r = 1.0 if band_ratio is None else band_ratio
         self.band_ratio = band_ratio
@@ -168,6 +168,10 @@ class TriadProblem:
             work = ufl.conditional(self.broken, ufl.inner(T_res, ufl.derivative(eps, self.w, dw)),
                                    work)
             self._T_res, self._eps = T_res, eps
+        if self.plane and model.thickness != "plane_stress":
+            # F_33 does not depend on e33 here: its equation E e33 = 0 keeps the mixed
+            # space (and everything built on it) as in plane stress
+            work = work + model.params.matrix.E * e33 * ufl.split(dw)[1]
         self.R_internal = work * self.dx
         R = self.R_internal
         if external is not None:

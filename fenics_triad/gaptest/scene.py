@@ -145,6 +145,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "parameters": Key("", "", "TOML parameter file; \"\" = Table I (or the "
                           "[parameters] table)"),
         "strain": _choice("hencky", "strain measure", "small", "green", "hencky"),
+        "thickness_strain": _choice("plane_stress", "the thickness strain's hypothesis: "
+                                    "T_33 = 0, H_33 = 0, or F_33 = 1 / det F_2D",
+                                    "plane_stress", "plane_strain", "incompressible"),
         "dimension": Key(2, "", "2 = plane stress (3D solids: material point only, not "
                          "yet here)", choices=(2, 3)),
         "degree": Key(1, "", "Lagrange degree of u (e33 is DG of degree - 1)",

@@ -94,11 +94,13 @@ class GapTest:
         if m["triad_count"] < len(triads):  # fewer triads, merged by weight (cheaper forms)
             triads = triads.merged(m["triad_count"])
         self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True,
-                                    band_energy=m["band_energy"], band_axis=m["band_axis"])
+                                    band_energy=m["band_energy"], band_axis=m["band_axis"],
+                                    thickness=m["thickness_strain"])
         if m["band_start"] == "peak" and m["crack_band"] and self.model.effects.any_damage:
             self.model = TriadComposite(
                 self.params, triads, self.model.effects, plane=True,
                 band_energy=m["band_energy"], band_axis=m["band_axis"],
+                thickness=m["thickness_strain"],
                 band_starts=material_point.crack_row_peak_history(self.model, m["strain"]))
         ratio = None
         self.coarse = None  # local cells wider than h_ref: their softening is not regularised

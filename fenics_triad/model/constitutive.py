@@ -17,6 +17,7 @@ import ufl
 
 from . import damage as laws
 from .elasticity import LocalStiffness, isotropic_stress, transversely_isotropic
+from .kinematics import THICKNESS
 from .knit import Triads, plain_jersey
 from .parameters import Parameters, load_parameters
 
@@ -100,7 +101,11 @@ class TriadComposite:
         params: Table I (a :class:`Parameters`, mapping or TOML path; None: the paper's).
         triads: the knit's triads (None: :func:`plain_jersey`).
         effects: which mechanisms enter the forms.
-        plane: 2D plane stress (H block diagonal) or 3D.
+        plane: 2D (H block diagonal) or 3D.
+        thickness: in 2D, the thickness strain's hypothesis (kinematics.THICKNESS):
+            "plane_stress" (T_33 = 0, the default), "plane_strain" (H_33 = 0) or
+            "incompressible" (F_33 = 1 / det F_2D). The problem and the material point's
+            crack-row path both follow it.
         band_energy: what the crack band keeps per crack area: "total" (each law's whole
             dissipation, the energy stored to its onset included: h g_f constant)
             or "post_onset" (only the part after the onset; not mesh-objective: docs/model.md).
@@ -117,7 +122,10 @@ class TriadComposite:
 
     def __init__(self, params=None, triads: Triads | None = None,
                  effects: Effects = Effects(), plane: bool = True, band_energy="total",
-                 band_axis="strain", band_starts: dict | None = None):
+                 band_axis="strain", band_starts: dict | None = None,
+                 thickness: str = "plane_stress"):
+        if thickness not in THICKNESS:
+            raise ValueError(f"thickness: expected one of {THICKNESS}, got {thickness!r}")
         if band_energy not in ("total", "post_onset"):
             raise ValueError(f"band_energy: expected 'total' or 'post_onset', got {band_energy!r}")
         if band_axis not in ("opening", "strain"):
@@ -129,6 +137,7 @@ class TriadComposite:
         self.triads = plain_jersey() if triads is None else triads
         self.effects = effects
         self.plane = plane
+        self.thickness = thickness
         self._C_yar = transversely_isotropic(self.params.yarn)
         self._C_geo = transversely_isotropic(self.params.yarn_geometric)
         t = self.triads

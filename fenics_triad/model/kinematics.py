@@ -1,19 +1,24 @@
 """Strain measures H(F) as UFL: small, Green-Lagrange and Hencky (logarithmic).
 
-In 2D plane stress the unknowns are the in-plane displacement and the out-of-plane
-component e33 of the strain measure itself (chosen by the solve so that T_33 = 0);
-F is block diagonal with F_33 = lambda_3(e33). The residual is the work-conjugate
-form integral T : D_w H[dw] dx for every measure (ufl.derivative of H), so one code
-path serves small, Green-Lagrange and Hencky strain.
+In 2D the thickness strain is a hypothesis (THICKNESS): in plane stress (the default)
+the unknowns are the in-plane displacement and the out-of-plane component e33 of the
+strain measure itself (chosen by the solve so that T_33 = 0), and F is block diagonal
+with F_33 = lambda_3(e33); in plane strain F_33 = 1; incompressible, F_33 = 1 / det F_2D
+(the sheet keeps its volume). The residual is the work-conjugate form integral
+T : D_w H[dw] dx for every measure (ufl.derivative of H), so one code path serves
+small, Green-Lagrange and Hencky strain.
 """
 
 from __future__ import annotations
 
 import ufl
 
-__all__ = ["MEASURES", "deformation_gradient", "log_spd_2x2", "strain", "stretch_from_e33"]
+__all__ = ["MEASURES", "THICKNESS", "deformation_gradient", "log_spd_2x2", "strain",
+           "stretch_from_e33"]
 
 MEASURES = ("small", "green", "hencky")
+#: 2D hypotheses of the thickness strain
+THICKNESS = ("plane_stress", "plane_strain", "incompressible")
 
 #: Below this y = 1 - det C / m^2 the series of g(y) is used (error < 1e-17).
 _Y_SERIES = 1e-3
@@ -28,13 +33,22 @@ def stretch_from_e33(e33, measure: str):
     return ufl.exp(e33)
 
 
-def deformation_gradient(u, e33=None, measure: str = "hencky"):
-    """F = I + grad u as a 3 x 3 tensor (plane stress: F_33 = lambda_3(e33))."""
+def deformation_gradient(u, e33=None, measure: str = "hencky",
+                         thickness: str = "plane_stress"):
+    """F = I + grad u as a 3 x 3 tensor; in 2D F_33 by the ``thickness`` hypothesis:
+    lambda_3(e33) (plane stress), 1 (plane strain) or 1 / det F_2D (incompressible)."""
     gdim = u.ufl_shape[0]
     if gdim == 3:
         return ufl.Identity(3) + ufl.grad(u)
+    if thickness not in THICKNESS:
+        raise ValueError(f"thickness: expected one of {THICKNESS}, got {thickness!r}")
     G = ufl.grad(u)
-    lam3 = stretch_from_e33(e33, measure)
+    if thickness == "plane_stress":
+        lam3 = stretch_from_e33(e33, measure)
+    elif thickness == "plane_strain":
+        lam3 = 1.0
+    else:
+        lam3 = 1 / ((1 + G[0, 0]) * (1 + G[1, 1]) - G[0, 1] * G[1, 0])
     return ufl.as_matrix(
         [[1 + G[0, 0], G[0, 1], 0], [G[1, 0], 1 + G[1, 1], 0], [0, 0, lam3]]
     )

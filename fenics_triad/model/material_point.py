@@ -42,7 +42,7 @@ class PointModel:
         """``band``: the damage of a crack band whose ratio h / h_ref is :attr:`band_ratio`
         (a Constant, 1 to begin with); ``measure``: the strain measure of H (for a band
         posed on the opening)."""
-        self.model = model
+        self.model, self.measure = model, measure
         self.mesh = dmesh.create_unit_square(MPI.COMM_SELF, 1, 1)
         self.H = fem.Constant(self.mesh, np.zeros((3, 3), dtype=compat.ScalarType))
         self.band_ratio = fem.Constant(self.mesh, compat.ScalarType(1.0))
@@ -162,15 +162,38 @@ def uniaxial_stress_path(strains, axis: int = 0,
     ), np.stack([H for H, _ in rows])
 
 
+def _stretch_of_strain(e, measure):
+    """The stretch whose uniaxial strain in ``measure`` is e."""
+    return {"small": 1 + e, "green": np.sqrt(1 + 2 * e), "hencky": np.exp(e)}[measure]
+
+
+def _strain_of_stretch(lam, measure):
+    return {"small": lam - 1, "green": 0.5 * (lam**2 - 1), "hencky": np.log(lam)}[measure]
+
+
+def _plane_stress_point(pm, e, g, e_zz, kappa):
+    """(H, the point's output, H_zz) with T_zz = 0 by Newton on H_zz from ``e_zz``."""
+    for _ in range(40):
+        H = np.array([[0.0, g, 0.0], [g, e, 0.0], [0.0, 0.0, e_zz]])
+        out = pm(H, kappa)
+        if abs(out[8]) < 1e-8 * max(abs(out[4]), 1.0):
+            break
+        H[2, 2] += 1e-8
+        e_zz -= out[8] / ((pm(H, kappa)[8] - out[8]) / 1e-8)
+    return H, out, e_zz
+
+
 def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
                    shear: float = 0.0, history: bool = False):
     """The path of a point of the gap test's crack row: returns (H, T), n x 3 x 3 each
     (and with ``history`` the history vectors, n x n_history).
 
     H_yy grows from 0 to ``e_end`` in ``n`` steps, H_xx = 0 (the ligament holds it),
-    H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, docs/model.md, mesh), T_zz = 0 (plane
-    stress, solved by Newton on H_zz); damage is that of a band h / h_ref =
-    ``band_ratio`` (``pm`` built with ``band=True``; without, the model's own law).
+    H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, docs/model.md, mesh), and H_zz by
+    the model's thickness hypothesis: T_zz = 0 (plane stress, solved by Newton on H_zz),
+    H_zz = 0 (plane strain), or F_zz = 1 / F_yy (incompressible; the shear's second-order
+    term left out); damage is that of a band h / h_ref = ``band_ratio`` (``pm`` built with
+    ``band=True``; without, the model's own law).
     """
     pm.band_ratio.value = band_ratio
     kappa = np.zeros(pm.model.n_history)
@@ -179,13 +202,13 @@ def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
     Ks = np.zeros((n, kappa.size))
     for i, e in enumerate(np.linspace(0.0, e_end, n)):
         g = 0.5 * shear * e
-        for _ in range(40):
-            H = np.array([[0.0, g, 0.0], [g, e, 0.0], [0.0, 0.0, e_zz]])
+        if pm.model.thickness == "plane_stress":
+            H, out, e_zz = _plane_stress_point(pm, e, g, e_zz, kappa)
+        else:
+            zz = 0.0 if pm.model.thickness == "plane_strain" else _strain_of_stretch(
+                1 / _stretch_of_strain(e, pm.measure), pm.measure)
+            H = np.array([[0.0, g, 0.0], [g, e, 0.0], [0.0, 0.0, zz]])
             out = pm(H, kappa)
-            if abs(out[8]) < 1e-8 * max(abs(out[4]), 1.0):
-                break
-            H[2, 2] += 1e-8
-            e_zz -= out[8] / ((pm(H, kappa)[8] - out[8]) / 1e-8)
         Hs[i], Ts[i] = H, out[:9].reshape(3, 3)
         kappa = out[len(out) - pm.model.n_history:].copy()
         Ks[i] = kappa
@@ -201,8 +224,10 @@ def crack_row_peak_history(model: TriadComposite, measure: str = "hencky", e_end
 
     Raises RuntimeError if the traction has no peak before ``e_end``.
     """
-    calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane)
-    H, T, K = crack_row_path(PointModel(calibrated), 1.0, e_end, n, history=True)
+    calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane,
+                                thickness=model.thickness)
+    H, T, K = crack_row_path(PointModel(calibrated, measure=measure), 1.0, e_end, n,
+                             history=True)
     e = H[:, 1, 1]
     t = T[:, 1, 1] * {"hencky": np.exp(-e), "green": np.sqrt(1 + 2 * e),
                       "small": np.ones_like(e)}[measure]
@@ -258,5 +283,6 @@ def crack_row_fracture_work(model: TriadComposite, measure: str = "hencky",
     """Work per volume (J/m^3) to rupture the calibrated (r = 1) crack-row point of
     ``model``: :func:`crack_row_work` of its laws as calibrated, for a strain path in
     ``measure``. Times h_ref it is the crack band's fracture energy per crack area."""
-    calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane)
+    calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane,
+                                thickness=model.thickness)
     return crack_row_work(PointModel(calibrated, measure=measure), 1.0, e_end, n)
