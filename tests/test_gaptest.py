@@ -223,8 +223,8 @@ def test_bad_input_under_mpirun_is_reported_once(tmp_path):
 
 def test_energy_balance_before_damage(shared_tmp):
     """External work (grip and clips) = stored energy while nothing has damaged, to 0.5%.
-
-    Needs a potential, so the geometric stage is off.
+    Needs a potential, so the geometric stage is off. The same run's load-cell zero:
+    :func:`_check_load_cell_zero`.
     """
     out = shared_tmp("energy")
     scene = load_scene(QUICK, ["model.geometric_stage=false", "loading.sigma_xx=384e3",
@@ -239,6 +239,30 @@ def test_energy_balance_before_damage(shared_tmp):
         ext, stored = float(r["external_work_J"]), float(r["stored_energy_J"])
         assert ext > 0
         assert abs(ext - stored - float(r["dissipated_J"])) <= 5e-3 * ext
+    _check_load_cell_zero(out, s)
+
+
+def _check_load_cell_zero(out, s):
+    """F0_N is the grip force at the ramp's last step: positive (the grips, held in y,
+    stop the sheet's Poisson contraction under sigma_xx) and below nu sigma_xx W H0 (a
+    sheet held along its whole width). The tared figures are the curve's force less F0:
+    P_max and W recomputed from curve.csv."""
+    with open(out / "curve.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    ramp = [r for r in rows if r["phase"] == "ramp"]
+    F0 = float(ramp[-1]["force_N"])
+    scene = load_scene(QUICK)
+    g = scene["geometry"]
+    assert s["F0_N"] == pytest.approx(F0, rel=1e-9)
+    assert 0 < F0 < 0.49 * 384e3 * g["width"] * g["thickness"]
+    u = np.array([0.0] + [float(r["displacement_m"]) for r in rows if r["phase"] != "ramp"])
+    P = np.array([F0] + [float(r["force_N"]) for r in rows if r["phase"] != "ramp"])
+    assert s["P_max_tared_N"] == pytest.approx(P.max() - F0, rel=1e-9)
+    assert np.all(np.diff(u) > 0)  # before damage the grip only opens
+    W_tared = float(np.sum(0.5 * (P[1:] + P[:-1] - 2 * F0) * np.diff(u)))
+    assert s["W_tared_J"] == pytest.approx(W_tared, rel=1e-6)
+    C0H0 = g["notch_length"] * g["thickness"]
+    assert s["G_f_tared_J_m2"] == pytest.approx(W_tared / C0H0, rel=1e-6)
 
 
 @pytest.mark.serial

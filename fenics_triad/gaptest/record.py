@@ -41,6 +41,7 @@ class RunState(_Record):
     P_max: float = 0.0
     W_Pmax: float = 0.0  # W up to the peak's step
     P_prev: float = 0.0  # the last converged step's force and grip
+    F0: float = 0.0  # the force at the end of the sigma_xx ramp (the grips held)
     lam_prev: float = 0.0
     n_newton: int = 0
     #: the stages (steps) and the first load drop after matrix damage

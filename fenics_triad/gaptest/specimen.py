@@ -333,6 +333,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
                 p.update()
                 run.commit("ramp", res, 0.0, 0)
                 run.state.ramp_done = i
+                run.state.F0 = run.state.P_prev  # what a load cell zeroed here reads as 0
                 run.save_checkpoint()
         if gap_test.path_settings is not None:
             reason = _dissipation_phase(gap_test, run)
@@ -578,8 +579,12 @@ class GapTestRun:
     def summary(self, completed: bool, reason: str) -> dict:
         gap_test, st, e, sol = self.gap_test, self.state, self.energy, self.gap_test.scene["solver"]
         C0H0 = self.C0 * self.H0
+        # a load cell zeroed after the side load is hung reads P - F0
+        W_tared = st.work - st.F0 * st.lam_max
         return dict(P_max_N=st.P_max, P_d_N=st.P_d,
                     G_f_J_m2=st.work / C0H0, W_J=st.work,
+                    F0_N=st.F0, P_max_tared_N=st.P_max - st.F0, W_tared_J=W_tared,
+                    G_f_tared_J_m2=W_tared / C0H0,
                     G_f_path_J_m2=st.work_path / C0H0, W_path_J=st.work_path,
                     W_to_P_max_J=st.W_Pmax, grip_travel_max_m=st.lam_max,
                     sigma_xx_Pa=gap_test.scene["loading"]["sigma_xx"], completed=completed,

@@ -112,6 +112,8 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
         (line,) = ax.plot(mu * 1e3, mP, "-" if done else "--", lw=1.6, label=label)
         c = line.get_color()
         ax.plot(k["u"] * 1e3, k["P"], "-", lw=0.6, alpha=0.6, color=c)  # the computed path
+        if s.get("F0_N"):  # what a load cell zeroed after the side load would record
+            ax.plot(mu * 1e3, mP - s["F0_N"], ":", lw=1.2, color=c)
         i = int(np.argmax(k["P"]))
         ax.plot(k["u"][i] * 1e3, k["P"][i], "o", ms=5, color=c, zorder=3)
         if s.get("P_d_N") is not None:
@@ -122,6 +124,8 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
     ax.plot([], [], "o", ms=5, color="0.3", label=r"$P_{max}$")
     ax.plot([], [], "s", ms=10, mfc="none", color="0.3", label=r"$P_d$")
     ax.plot([], [], "-", lw=0.6, color="0.3", label="computed path (snap-backs)")
+    if any(k["summary"].get("F0_N") for k in data):
+        ax.plot([], [], ":", lw=1.2, color="0.3", label="load cell zeroed after the side load")
     if experiment is not None:
         u, P, lo, hi = _experiment(Path(experiment))
         ax.plot(u * 1e3, P, "k--", label="experiment (mean)")
@@ -144,6 +148,11 @@ def plot_directory(directory, experiment=None, pictures: bool = True) -> list[Pa
             # the line joins complete cases only: a stopped case is a bound, not a point
             # of the trend
             ax.plot(sx[done], vals[done], "o-", color="C0", label="complete")
+            tared = key.replace("_N", "_tared_N").replace("_J_m2", "_tared_J_m2")
+            if all(tared in k["summary"] for k in data):
+                tv = np.array([k["summary"][tared] for k in data], dtype=float)
+                ax.plot(sx[done], tv[done], "s--", color="C1", mfc="none",
+                        label="load cell zeroed after the side load")
             if (~done).any():
                 ax.plot(sx[~done], vals[~done], "x", color="C3", ls="none",
                         label="stopped (not a result)")
