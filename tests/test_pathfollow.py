@@ -3,6 +3,7 @@ and the derivatives the bordered Newton relies on (finite differences)."""
 
 import csv
 import dataclasses
+import json
 import os
 import shutil
 import subprocess
@@ -479,9 +480,14 @@ def test_energy_balance_through_fracture_under_dissipation_control(shared_tmp):
 
 @pytest.mark.serial
 def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
-    """Serial and mpirun -n 2 take the same steps to the same curve (1e-6): the branch
-    choices (held and following history, the symmetry nudge) do not depend on the
-    partition."""
+    """Serial and mpirun -n 2 take the same steps to the same curve (1e-6) through the
+    peak and the symmetry nudge's choice of tip: the branch choices (held and following
+    history, the nudge) do not depend on the partition. Past the peak, a solve that
+    fails while thousands of history components turn on round-off may fail otherwise on
+    another partition (or on the same one: MUMPS' parallel pivoting); its cut step then
+    converges to the same state to Newton's tolerance in a different number of
+    iterations, and the step sizes that follow differ. From there the figures agree:
+    P_max to 1e-6, W and G_f to 1e-4, the number of steps to 3%."""
     base = CLI + ["run", str(QUICK), "--quiet"] + [a for d in DISSIPATION for a in ("--set", d)]
     r = subprocess.run(base + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
                        timeout=900)
@@ -489,10 +495,25 @@ def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
     r = subprocess.run(MPIRUN + base + ["--out", str(tmp_path / "p")], env=MPI_ENV,
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-2000:]
-    a, b = (np.array([[float(x["displacement_m"]), float(x["force_N"])]
-                      for x in _rows(tmp_path / d / "curve.csv")]) for d in ("s", "p"))
-    assert a.shape == b.shape
+    rows = [_rows(tmp_path / d / "curve.csv") for d in ("s", "p")]
+    keys = ("control", "newton_iterations", "cuts")
+    same = 0
+    while same < min(map(len, rows)) and all(rows[0][same][k] == rows[1][same][k]
+                                             for k in keys):
+        same += 1
+    a, b = (np.array([[float(x[k]) for k in ("displacement_m", "force_N", "crack_left_m",
+                                              "crack_right_m")] for x in r[:same]])
+            for r in rows)
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
+    serial, parallel = (json.loads((tmp_path / d / "summary.json").read_text())
+                        for d in ("s", "p"))
+    assert same > serial["step_P_max"]
+    nudged = np.flatnonzero(a[:, 2] != a[:, 3])  # the tips apart: the nudge chose one
+    assert nudged.size and nudged[0] < same
+    assert parallel["P_max_N"] == pytest.approx(serial["P_max_N"], rel=1e-6)
+    for key in ("W_J", "G_f_J_m2"):
+        assert parallel[key] == pytest.approx(serial[key], rel=1e-4), key
+    assert parallel["n_steps"] == pytest.approx(serial["n_steps"], rel=0.03)
 
 
 @pytest.mark.parametrize("region", ["band", "crack_row"])
