@@ -23,14 +23,14 @@ __all__ = ["main"]
 log = logging.getLogger("fenics_triad")
 
 
-def _run_case(scene_path, out, overrides, a, restart=False, label=""):
+def _run_case(scene_path, out, overrides, a, restart=False, label="", comm=None):
     from mpi4py import MPI
 
     from .gaptest.progress import Progress
     from .gaptest.scene import load_scene
     from .gaptest.specimen import run_scene
 
-    comm = MPI.COMM_WORLD
+    comm = MPI.COMM_WORLD if comm is None else comm
     quiet = a.quiet
     scene = load_scene(scene_path, overrides)
     progress = Progress(comm, "none" if quiet else a.progress, a.progress_interval,
@@ -84,29 +84,19 @@ def cmd_sweep(a) -> int:
         raise InputError("--jobs", f"expected a positive number of cases at once, got {a.jobs}")
     jobs = a.jobs or (min(os.cpu_count() or 1, len(values)) if MPI.COMM_WORLD.size == 1
                       else 1)
+    size = MPI.COMM_WORLD.size
+    if a.ranks_per_case and (a.ranks_per_case < 0 or size % a.ranks_per_case):
+        raise InputError("--ranks-per-case", f"expected a divisor of the {size} MPI ranks, "
+                         f"got {a.ranks_per_case}")
     if jobs > 1 and MPI.COMM_WORLD.size > 1:
-        raise InputError("--jobs", "side-by-side cases run serially each; under mpirun each "
-                         "case runs on all ranks (leave --jobs out)")
+        raise InputError("--jobs", "side-by-side cases run serially each; under mpirun "
+                         "use --ranks-per-case")
     if jobs > 1:
         rows, stopped = _sweep_in_processes(a, values, out, jobs)
         if rows is None:
             return 2
-    for k, v in enumerate(values if jobs == 1 else ()):
-        if k and not a.quiet and MPI.COMM_WORLD.rank == 0:
-            left = (time.perf_counter() - t0) / k * (len(values) - k)
-            print(f"sweep: case {k + 1}/{len(values)} (sigma_xx = {v:g} Pa), "
-                  f"ETA {left:.0f} s from the mean case so far", file=sys.stderr, flush=True)
-        case = out / f"sigma_xx_{v:g}"
-        s = _run_case(a.scene, case, [*(a.set or []), f"loading.sigma_xx={v!r}"], a,
-                      label=f"case {k + 1}/{len(values)}")
-        rows.append(s)
-        if not s["completed"]:
-            stopped.append(f"{v:g} Pa: {s['stop_reason']}")
-        if s["stop_reason"] == "interrupted":  # a signal stops the sweep, not the case
-            left = [f"{x:g}" for x in values[k + 1:]]
-            if left:
-                stopped.append(f"not run: {', '.join(left)} Pa")
-            break
+    else:
+        rows, stopped = _sweep_under_mpi(a, values, out, t0)
     if MPI.COMM_WORLD.rank == 0 and not a.quiet:
         done = sum(bool(s["completed"]) for s in rows)
         print(f"sweep: {done} of {len(values)} cases complete, "
@@ -132,6 +122,47 @@ def cmd_sweep(a) -> int:
     if stopped:
         raise SolverStopped("; ".join(stopped))
     return 0
+
+
+def _sweep_under_mpi(a, values, out: Path, t0: float):
+    """The cases in this process, on all ranks or, with ``--ranks-per-case R``, on groups
+    of R ranks side by side (the communicator split; group g runs cases g, g + G, ...).
+    Returns (summaries in the cases' order, reasons the sweep is not complete) on every
+    rank."""
+    from mpi4py import MPI
+
+    world = MPI.COMM_WORLD
+    per_case = a.ranks_per_case or world.size
+    groups = world.size // per_case
+    comm = world if groups == 1 else world.Split(world.rank // per_case, world.rank)
+    group = world.rank // per_case
+    mine = {}
+    for k in range(group, len(values), groups):
+        v = values[k]
+        if k and groups == 1 and not a.quiet and world.rank == 0:
+            left = (time.perf_counter() - t0) / k * (len(values) - k)
+            print(f"sweep: case {k + 1}/{len(values)} (sigma_xx = {v:g} Pa), "
+                  f"ETA {left:.0f} s from the mean case so far", file=sys.stderr, flush=True)
+        s = _run_case(a.scene, out / f"sigma_xx_{v:g}",
+                      [*(a.set or []), f"loading.sigma_xx={v!r}"], a,
+                      label=f"case {k + 1}/{len(values)}", comm=comm)
+        mine[k] = s
+        if s["stop_reason"] == "interrupted":  # a signal stops the sweep, not the case
+            break
+    if comm is not world:
+        comm.Free()
+    # every group's summaries, in the cases' order (each group's ranks hold the same)
+    found = {}
+    for part in world.allgather(mine if world.rank % per_case == 0 else {}):
+        found.update(part)
+    rows, stopped = [found[k] for k in sorted(found)], []
+    for k in sorted(found):
+        if not found[k]["completed"]:
+            stopped.append(f"{values[k]:g} Pa: {found[k]['stop_reason']}")
+    left = [f"{values[k]:g}" for k in range(len(values)) if k not in found]
+    if left:
+        stopped.append(f"not run: {', '.join(left)} Pa")
+    return rows, stopped
 
 
 def _sweep_in_processes(a, values, out: Path, jobs: int):
@@ -259,6 +290,9 @@ def _parser():
     s.add_argument("--jobs", type=int, default=0, metavar="N",
                    help="cases run side by side, each a serial process (default: one per "
                    "core, at most one per case; under mpirun 1, each case on all ranks)")
+    s.add_argument("--ranks-per-case", type=int, default=0, metavar="R",
+                   help="under mpirun: run the cases side by side on groups of R ranks "
+                   "(a divisor of the ranks; default: each case on all ranks)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG/PDF plots")
     s.add_argument("--experiment", default=None, metavar="CSV",
                    help="measured curve CSV (displacement_m, force_N[, force_min_N, "

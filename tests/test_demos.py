@@ -59,6 +59,29 @@ def test_sweep_leaves_plots_beside_the_results(tmp_path):
 
 
 @pytest.mark.serial
+def test_a_sweep_under_mpirun_splits_the_ranks_among_its_cases(tmp_path):
+    """mpirun -n 2 sweep --ranks-per-case 1: the two cases run side by side, each on one
+    rank (its summary's run.ranks), and give the figures of the same cases run as serial
+    processes."""
+    cli = [sys.executable, "-m", "fenics_triad.cli", "sweep", str(ROOT / "demos" /
+           "gap_test_quick.toml"), "--sigma-xx", "0,384e3", "--quiet", "--no-plots"]
+    mpirun = [shutil.which("mpirun") or "mpirun", "-n", "2", "--oversubscribe"]
+    r = subprocess.run(mpirun + cli + ["--out", str(tmp_path / "split"), "--ranks-per-case",
+                       "1"], env=ENV, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    r = subprocess.run(cli + ["--out", str(tmp_path / "serial"), "--jobs", "2"], env=ENV,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    for case in ("sigma_xx_0", "sigma_xx_384000"):
+        split, serial = (json.loads((tmp_path / d / case / "summary.json").read_text())
+                         for d in ("split", "serial"))
+        assert split["run"]["ranks"] == 1 and split["completed"]
+        for key in ("P_max_N", "G_f_J_m2", "n_steps"):
+            assert split[key] == pytest.approx(serial[key], rel=1e-9), (case, key)
+    assert len((tmp_path / "split" / "sweep.csv").read_text().splitlines()) == 3
+
+
+@pytest.mark.serial
 def test_field_pictures_render_headless(tmp_path):
     pytest.importorskip("h5py", reason="h5py not installed: pictures skipped")
     from fenics_triad.gaptest.scene import load_scene

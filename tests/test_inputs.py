@@ -298,6 +298,10 @@ def test_sweep_arguments_are_checked_before_any_case(tmp_path, capsys):
     status, err = _main(capsys, "sweep", QUICK, "--sigma-xx", "0,1e9", "--out",
                         tmp_path / "sw", "--no-plots", "--quiet")
     assert status == 2 and "loading.sigma_xx" in err[0]
+    status, err = _main(capsys, "sweep", QUICK, "--sigma-xx", "0,384e3", "--out",
+                        tmp_path / "sw", "--no-plots", "--quiet", "--ranks-per-case", "3")
+    assert status == 2 and len(err) == 1 and "--ranks-per-case" in err[0]
+    assert not (tmp_path / "sw").exists()
     # a mesh file that cannot be used: refused once, before any case, even side by side
     _gmsh_mesh(tmp_path / "plain.msh", True)
     scene = tmp_path / "s.toml"
