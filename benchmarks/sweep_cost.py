@@ -1,17 +1,23 @@
 """What a sweep costs with its cases one after another and side by side.
 
-    python benchmarks/sweep_cost.py [--scene FILE] [--sigma-xx 0,384e3,872e3] [--jobs 1,2]
+    python benchmarks/sweep_cost.py [--scene FILE] [--sigma-xx 0,384e3,872e3]
+                                    [--layouts jobs1,jobs2,mpi2,mpi2split]
 
-Runs ``fenics-triad sweep`` on the scene (default: the quick scene) once per --jobs
-value, in one process each, and prints one JSON object as its last stdout line: the
-wall time of each sweep, and whether every case's curve equals that of the first
-(--jobs 1) sweep, column by column but wall_s.
+Runs ``fenics-triad sweep`` on the scene (default: the quick scene) once per layout:
+``jobsN`` (serial processes, N side by side), ``mpiN`` (under mpirun -n N, each case on
+all N ranks) and ``mpiNsplit`` (under mpirun -n N, one case per rank,
+``--ranks-per-case 1``). Prints one JSON object as its last stdout line: each sweep's
+wall time and Newton iterations, and whether every case's curve equals that of the
+first layout's (displacement and force to 1e-6).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -21,31 +27,60 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _rows(path: Path) -> list[str]:
-    return [ln.rsplit(",", 1)[0] for ln in path.read_text().splitlines()]
+def _curve(path: Path):
+    with open(path) as fh:
+        return [(float(r["displacement_m"]), float(r["force_N"])) for r in csv.DictReader(fh)]
+
+
+def _same(a, b) -> bool:
+    if a.keys() != b.keys():
+        return False
+    for k in a:
+        if len(a[k]) != len(b[k]):
+            return False
+        scale = max(max(abs(v) for row in a[k] for v in row), 1e-30)
+        if any(abs(x - y) > 1e-6 * scale for ra, rb in zip(a[k], b[k]) for x, y in zip(ra, rb)):
+            return False
+    return True
+
+
+def _command(layout: str) -> tuple[list[str], list[str]]:
+    """(prefix, sweep options) of a layout."""
+    if layout.startswith("jobs"):
+        return [], ["--jobs", layout[4:]]
+    n = layout[3:].removesuffix("split")
+    mpirun = [shutil.which("mpirun") or "mpirun", "-n", n, "--oversubscribe"]
+    return mpirun, ["--ranks-per-case", "1"] if layout.endswith("split") else []
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default=str(ROOT / "demos" / "gap_test_quick.toml"))
     ap.add_argument("--sigma-xx", default="0,384e3,872e3")
-    ap.add_argument("--jobs", default="1,2", help="comma-separated --jobs values")
+    ap.add_argument("--layouts", default="jobs1,jobs2,mpi2,mpi2split",
+                    help="comma-separated: jobsN, mpiN, mpiNsplit")
     a = ap.parse_args(argv)
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
     result = dict(scene=a.scene, sigma_xx=a.sigma_xx, sweeps={})
     with tempfile.TemporaryDirectory() as tmp:
         first = None
-        for jobs in [int(j) for j in a.jobs.split(",")]:
-            out = Path(tmp) / f"jobs{jobs}"
+        for layout in a.layouts.split(","):
+            out = Path(tmp) / layout
+            prefix, options = _command(layout)
             t0 = time.perf_counter()
-            r = subprocess.run([sys.executable, "-m", "fenics_triad.cli", "sweep", a.scene,
-                                "--sigma-xx", a.sigma_xx, "--out", str(out), "--no-plots",
-                                "--progress", "none", "--jobs", str(jobs)],
-                               capture_output=True, text=True)
+            r = subprocess.run(prefix + [sys.executable, "-m", "fenics_triad.cli", "sweep",
+                                         a.scene, "--sigma-xx", a.sigma_xx, "--out", str(out),
+                                         "--no-plots", "--progress", "none", *options],
+                               capture_output=True, text=True, env=env)
             wall = time.perf_counter() - t0
-            curves = {c.parent.name: _rows(c) for c in sorted(out.glob("*/curve.csv"))}
+            curves = {c.parent.name: _curve(c) for c in sorted(out.glob("*/curve.csv"))}
             first = first or curves
-            result["sweeps"][str(jobs)] = dict(exit=r.returncode, wall_s=wall,
-                                               same_curves=curves == first)
+            cases = [json.loads(f.read_text()) for f in sorted(out.glob("*/summary.json"))]
+            result["sweeps"][layout] = dict(
+                exit=r.returncode, wall_s=wall, same_curves=_same(curves, first),
+                n_newton=sum(c["n_newton"] for c in cases),
+                case_wall_s=[c["wall_s"] for c in cases])
+            print(f"# {layout}: {wall:.1f} s", flush=True)
     print(json.dumps(result))
 
 
