@@ -180,8 +180,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_step": _len(2.0e-4, "largest step of the control variable", high=1.0),
         "release_step": _frac(0.3, "dissipation: largest step's release, of one crack-row "
                               "cell's energy", high=10.0),
-        "release_region": _choice("band", "dissipation: where the controlled release "
-                                  "is measured", "band", "crack_row", "all"),
+        "release_region": _choice("all", "dissipation: where the controlled release "
+                                  "is measured", "all", "band", "crack_row"),
         "release_switch": _frac(1.0e-4, "dissipation control once a step releases this "
                                 "of the ligament's", high_open=True),
         "target_iterations": _count(4, "dissipation: Newton iterations per step the step "
