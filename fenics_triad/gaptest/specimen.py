@@ -147,7 +147,8 @@ class GapTest:
 
     def _release_region(self, msh):
         """The release dissipation control measures (TriadProblem's ``release``): False
-        without that control, the crack row's or every cell's (``solver.release_region``)."""
+        without that control, True for every cell, else a DG0 indicator of the band or the
+        crack row (``solver.release_region``)."""
         sol = self.scene["solver"]
         if sol["control"] != "dissipation":
             return False
