@@ -271,12 +271,10 @@ class GapTest:
 
 
 def _cells_within(msh, half_height, name):
-    """DG0 indicator of the cells within |y| <= half_height."""
+    """DG0 indicator of the cells within |y| <= half_height (:func:`_band_cells`)."""
     V0 = compat.scalar_space(msh, "DG", 0)
     row = fem.Function(V0, name=name)
-    n = compat.num_local_cells(msh)
-    y = np.abs(compat.cell_nodes(msh)[:n, :, 1]).max(axis=1)
-    row.x.array[compat.cell_dofs(V0)[:, 0]] = (y <= half_height * (1 + 1e-9)).astype(float)
+    row.x.array[compat.cell_dofs(V0)[_band_cells(msh, 2 * half_height), 0]] = 1.0
     return row
 
 
