@@ -277,6 +277,21 @@ def test_restart_of_a_complete_run_changes_nothing_and_a_damaged_checkpoint_is_r
     assert _snapshot(tmp_path / "el2") == before
 
 
+def test_a_restart_reads_keys_a_checkpoint_lacks_as_their_defaults():
+    from fenics_triad.gaptest import checkpoint
+    scene = load_scene(QUICK)
+    saved = checkpoint._comparable(scene)
+    assert checkpoint._differences(saved, checkpoint._comparable(scene)) == []
+    del saved["model"]["thickness_strain"]  # a checkpoint from before the key existed
+    assert checkpoint._differences(saved, checkpoint._comparable(scene)) == []
+    other = load_scene(QUICK, ['model.thickness_strain="incompressible"'])
+    assert checkpoint._differences(saved, checkpoint._comparable(other)) == \
+        ["model.thickness_strain"]
+    changed = load_scene(QUICK, ["geometry.width=0.06"])
+    assert checkpoint._differences(saved, checkpoint._comparable(changed)) == \
+        ["geometry.width"]
+
+
 # -- results ----------------------------------------------------------------------------
 
 def test_summary_json_is_strict_and_non_finite_figures_are_found():

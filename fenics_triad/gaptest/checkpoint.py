@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import InputError
 from .record import EnergyBook, RunState
+from .scene import DEFAULTS
 
 __all__ = ["read", "restore", "write", "write_scene"]
 
@@ -97,13 +98,32 @@ def read(out: Path, scene: dict, comm) -> dict:
     if error is None and int(data["ranks"]) != comm.size:
         error = InputError("--restart", f"checkpoint written by {int(data['ranks'])} ranks, "
                            f"this run has {comm.size}", str(out))
-    if error is None and saved_scene != _comparable(scene):
-        diff = sorted(f"{k}" for k in set(saved_scene) | set(_comparable(scene))
-                      if saved_scene.get(k) != _comparable(scene).get(k))
-        error = InputError("--restart", f"the scene differs from the checkpoint's in {diff} "
-                           f"(only {list(_FREE)} may change)", str(out))
+    if error is None:
+        diff = _differences(saved_scene, _comparable(scene))
+        if diff:
+            error = InputError("--restart", f"the scene differs from the checkpoint's in "
+                               f"{diff} (only {list(_FREE)} may change)", str(out))
     _collective(comm, error)
     return data
+
+
+def _differences(saved: dict, scene: dict) -> list[str]:
+    """The keys in which a saved scene and this one differ. A key that the saved scene
+    lacks (written by a version before the key existed) counts as its default: that
+    version behaved as the default does."""
+    defaults = _comparable(DEFAULTS)
+    diff = []
+    for section in sorted(set(saved) | set(scene)):
+        old, new = saved.get(section), scene.get(section)
+        if not (isinstance(old, dict) and isinstance(new, dict)) or section == "parameters":
+            if old != new:
+                diff.append(section)
+            continue
+        for key in sorted(set(old) | set(new)):
+            was = old.get(key, defaults.get(section, {}).get(key))
+            if was != new.get(key):
+                diff.append(f"{section}.{key}")
+    return diff
 
 
 def restore(data: dict, gap_test, run) -> None:
