@@ -4,6 +4,10 @@ Both on the same gap-test mesh and the same mixed space (P1 u, DG0 e33, plane st
 measured in one run. One iteration = assemble the Jacobian and residual, factorise with
 MUMPS and solve. Prints one JSON object; the figure is ``ratio`` (full / neo-Hookean).
 
+Under dissipation control an iteration also assembles the release D (a scalar) and its
+gradient h = dD/dw, and its line search evaluates D at each trial: ``release`` gives
+their mean times and ``dissipation_iteration_s``, the iteration with one of each.
+
     python benchmarks/iteration_cost.py [SCENE] [--iterations N]
     mpirun -n 2 python benchmarks/iteration_cost.py
 """
@@ -31,6 +35,7 @@ from fenics_triad.gaptest.specimen import GapTest
 from fenics_triad.model.kinematics import deformation_gradient
 
 ROOT = Path(__file__).resolve().parents[1]
+DISSIPATION = ['solver.scheme="implicit"', 'solver.control="dissipation"']
 
 
 def neo_hookean_forms(W, mu=0.5e6, lmbda=25e6, quadrature_degree=1):
@@ -84,6 +89,26 @@ def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False):
     return out if phases else out["total_s"]
 
 
+def time_release(problem, n) -> dict:
+    """Mean wall times of assembling the release D and its gradient h, at the state
+    :func:`time_iterations` left (the history at rest: the forms' kernels cost the same
+    at any state)."""
+    h = fem_petsc.create_vector(problem.release_gradient)
+    times = []
+    for _ in range(n + 1):
+        t0 = time.perf_counter()
+        problem.mesh.comm.allreduce(fem.assemble_scalar(problem.release_form), op=MPI.SUM)
+        t1 = time.perf_counter()
+        with h.localForm() as hl:
+            hl.set(0.0)
+        fem_petsc.assemble_vector(h, problem.release_gradient)
+        h.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        times.append((t1 - t0, time.perf_counter() - t1))
+    h.destroy()
+    value, gradient = np.mean(times[1:], axis=0)
+    return dict(release_s=float(value), release_gradient_s=float(gradient))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scene", nargs="?", default=str(ROOT / "demos" / "gap_test.toml"))
@@ -100,16 +125,21 @@ def main(argv=None):
     full = time_iterations(p.w, p.residual, p.jacobian, a.iterations, phases=True)
     nh = time_iterations(w_nh, R_nh, J_nh, a.iterations, phases=True)
     t_full, t_nh = full["total_s"], nh["total_s"]
+    gap_test.solver.destroy()
+    # the same model built for dissipation control, for its release forms
+    dissipation = GapTest(load_scene(a.scene, DISSIPATION), comm)
+    release = time_release(dissipation.problem, a.iterations)
+    dissipation.solver.destroy()
     peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
     out = dict(ratio=t_full / t_nh, seconds_per_iteration_full=t_full,
                seconds_per_iteration_neo_hookean=t_nh, n_dofs=gap_test.n_dofs, ranks=comm.size,
                iterations=a.iterations, phases_full=full, phases_neo_hookean=nh,
+               release=release, dissipation_iteration_s=t_full + sum(release.values()),
                build_s_full=t_build_full,
                build_s_neo_hookean=t_build_nh, peak_rss_MiB=peak / 1024,
                scene=str(a.scene))
     if comm.rank == 0:
         print(json.dumps(dict(out, run=run_info(comm))))
-    gap_test.solver.destroy()
 
 
 if __name__ == "__main__":
