@@ -135,6 +135,14 @@ def iteration_cost_table(path: Path) -> str:
     for k in [*phases, "total_s"]:
         lines.append(f"| {names.get(k, k)} | {1e3 * full[k]:.2f} | {1e3 * nh[k]:.2f} "
                      f"| {full[k] / nh[k]:.2f} |")
+    release = d.get("release")
+    if release:  # what dissipation control adds: D and h = dD/dw
+        for k, name in (("release_s", "release D (dissipation control)"),
+                        ("release_gradient_s", "its gradient h (dissipation control)")):
+            lines.append(f"| {name} | {1e3 * release[k]:.2f} | | |")
+        lines.append(f"| one iteration under dissipation control | "
+                     f"{1e3 * d['dissipation_iteration_s']:.2f} | {1e3 * nh['total_s']:.2f} "
+                     f"| {d['dissipation_iteration_s'] / nh['total_s']:.2f} |")
     return ("\n".join(lines) + f"\n\n`{Path(d['scene']).name}`, {d['n_dofs']} dofs, "
             f"{d['iterations']} iterations each. {caption([d.get('run')])}\n")
 

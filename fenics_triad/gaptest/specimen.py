@@ -737,7 +737,89 @@ def _finish_jump(s, p, target, mode, sol, res, err):
     return res, err, passes
 
 
+@dataclasses.dataclass
+class _Attempt:
+    """One try at an opening-phase step (:func:`_try_opening_step`)."""
+
+    res: object  # the NewtonResult, passes included
+    #: the last pass's damage change (staggered), else the predictor's error
+    err: float = 0.0
+    #: the predictor's error against the converged state
+    err_pred: float = 0.0
+    passes: int = 0
+    #: the predictor's error is within bounds (the step's size fits)
+    ok: bool = False
+    #: its passes did not settle and were finished at this control (the jump rule)
+    by_jump_rule: bool = False
+    accepted: bool = False
+
+
+def _try_opening_step(gap_test: GapTest, target: float, mode: str, ratio: float,
+                      last: bool, err_cut: float, stag_cut: float) -> _Attempt:
+    """Solve one opening-phase step from the IMPL-EX predictor (``ratio``: this step's
+    size over the last one's) and decide whether it is taken.
+
+    The predictor's error keeps the step (and the curve's sampling) small where damage
+    grows; a step is taken when it is within twice ``solver.damage_tolerance``, when
+    halving the step no longer reduces it (``err_cut``: the error of the last cut; an
+    unstable jump that no step resolves, which the curve shows) or at the smallest step
+    (``last``). Staggered passes that do not settle are judged the same way against
+    ``stag_cut``."""
+    p, s, sol = gap_test.problem, gap_test.solver, gap_test.scene["solver"]
+    tol = sol["damage_tolerance"]
+    p.extrapolate(ratio)
+    at = _Attempt(s.solve(target, mode))
+    if at.res.converged:
+        p.update()
+        at.err = at.err_pred = p.implex_error()
+        if not math.isfinite(at.err_pred):  # NaN/Inf damage: a failed step
+            at.res.converged, at.res.reason = False, "NaN/Inf damage"
+    if not at.res.converged:
+        return at
+
+    def within(e):
+        return e <= 2 * tol or e > 0.75 * err_cut or last
+
+    at.ok = within(at.err_pred)
+    if at.ok and sol["scheme"] == "staggered" and p.has_history:
+        kappa_pred = p.kappa_trial.x.array.copy()
+        omega_pred = p.damage_values(kappa_pred)
+
+        def moved():  # from the predictor, so far
+            return p.damage_change(kappa_pred, omega_pred)
+
+        # a step that the passes carry beyond the tolerance is cut at once
+        at.res, at.err, at.passes = s.stagger(target, mode, sol["stagger_tolerance"],
+                                              sol["max_staggers"], at.res, at.err,
+                                              stop=lambda _: not within(moved()))
+        if not at.res.converged:
+            return at
+        # the predictor's error against the converged (implicit) state
+        at.err_pred = moved()
+        at.ok = within(at.err_pred)
+        # passes that do not settle: the same rule
+        settled = at.err <= sol["stagger_tolerance"] or at.err > 0.75 * stag_cut
+        at.by_jump_rule = at.ok and settled and at.err > sol["stagger_tolerance"]
+        if at.by_jump_rule:
+            # a jump that no smaller step resolves: its passes go on at this control to
+            # the state it jumps to (fewer, settled steps)
+            at.res, at.err, more = _finish_jump(s, p, target, mode, sol, at.res, at.err)
+            at.passes += more
+            at.err_pred = moved()
+        at.accepted = at.ok and (settled or last)
+        if at.ok and not at.accepted:
+            at.res.reason = f"staggering error {at.err:.3g} after {at.passes} passes"
+    else:
+        at.accepted = at.ok
+    if not at.ok:
+        at.res.reason = f"predictor error {at.err_pred:.3g}"
+    return at
+
+
 def _opening_phase(gap_test: GapTest, run: GapTestRun) -> str:
+    """Steps under crack-opening or grip control (IMPL-EX or staggered), each cut until
+    :func:`_try_opening_step` takes it; the last of the ligament may go on under grip
+    control (``solver.tail_grip_fraction``)."""
     p, s = gap_test.problem, gap_test.solver
     sol, state = gap_test.scene["solver"], run.state
     if state.mode is None:
@@ -757,68 +839,23 @@ def _opening_phase(gap_test: GapTest, run: GapTestRun) -> str:
         # locked the step size for the rest of a run (0 kPa, reference scene: 0.05 um)
         held = state.hold_passes
         cuts, err_cut, stag_cut, spent = 0, math.inf, (0.0 if held else math.inf), 0
-        by_jump_rule = False
         while True:
-            # IMPL-EX predictor from the last converged state (a step or its retry)
-            p.extrapolate(0.0 if dtau_prev is None else dtau / dtau_prev)
-            res = s.solve(tau + dtau, mode)
-            err = err_pred = 0.0
-            passes = 0
-            if res.converged:
-                p.update()
-                err = err_pred = p.implex_error()
-                if not math.isfinite(err_pred):  # NaN/Inf damage: a failed step
-                    res.converged, res.reason = False, "NaN/Inf damage"
-            if res.converged:
-                # the predictor's error keeps the step (and the curve's sampling) small
-                # where damage grows; accepted when halving the step no longer reduces it
-                # (an unstable jump that no step resolves; the curve shows it)
-                last = dtau * 0.5 < sol["min_step"]
-
-                def within(e, err_cut=err_cut, last=last):
-                    return e <= 2 * tol or e > 0.75 * err_cut or last
-
-                ok = within(err_pred)
-                if ok and staggered:
-                    kappa_pred = p.kappa_trial.x.array.copy()
-                    omega_pred = p.damage_values(kappa_pred)
-
-                    def moved(k=kappa_pred, o=omega_pred):  # from the predictor, so far
-                        return p.damage_change(k, o)
-
-                    # a step that the passes carry beyond the tolerance is cut at once
-                    res, err, passes = s.stagger(tau + dtau, mode, sol["stagger_tolerance"],
-                                                 sol["max_staggers"], res, err,
-                                                 stop=lambda _: not within(moved()))
-                    if res.converged:
-                        # the predictor's error against the converged (implicit) state
-                        err_pred = moved()
-                        ok = within(err_pred)
-                        # passes that do not settle: the same rule
-                        settled = err <= sol["stagger_tolerance"] or err > 0.75 * stag_cut
-                        by_jump_rule = ok and settled and err > sol["stagger_tolerance"]
-                        if by_jump_rule:
-                            # a jump that no smaller step resolves: its passes go on at this
-                            # control to the state it jumps to (fewer, settled steps)
-                            res, err, more = _finish_jump(s, p, tau + dtau, mode, sol, res, err)
-                            passes += more
-                            err_pred = moved()
-                        if ok and (settled or last):
-                            break
-                        if ok:
-                            stag_cut = err
-                            res.reason = f"staggering error {err:.3g} after {passes} passes"
-                elif ok:
-                    break
-                if res.converged and not ok:
-                    err_cut = err_pred
-                    res.reason = f"predictor error {err_pred:.3g}"
-            spent += res.iterations
+            at = _try_opening_step(gap_test, tau + dtau, mode,
+                                   0.0 if dtau_prev is None else dtau / dtau_prev,
+                                   dtau * 0.5 < sol["min_step"], err_cut, stag_cut)
+            if at.accepted:
+                break
+            if at.res.converged:
+                if at.ok:
+                    stag_cut = at.err
+                else:
+                    err_cut = at.err_pred
+            spent += at.res.iterations
             p.set_state_arrays(dict(w=w0))
             s.lam = lam0
             cuts += 1
-            dtau *= 0.5 if res.converged else 0.25
-            log.debug("step %d cut (%s), step size %.3g", state.step + 1, res.reason, dtau)
+            dtau *= 0.5 if at.res.converged else 0.25
+            log.debug("step %d cut (%s), step size %.3g", state.step + 1, at.res.reason, dtau)
             if dtau < sol["min_step"]:
                 if mode == "opening" and state.in_tail(sol["tail_grip_fraction"]):
                     # the last of the ligament: the opening gauges no longer control the
@@ -830,19 +867,20 @@ def _opening_phase(gap_test: GapTest, run: GapTestRun) -> str:
                     mode, tau, dtau, dtau_prev = "grip", lam0, sol["initial_step"], None
                     continue
                 raise SolverStopped(f"step below solver.min_step at {mode} {tau:.4g} m "
-                                    f"({res.reason})")
+                                    f"({at.res.reason})")
+        res, err, err_pred = at.res, at.err, at.err_pred
         tau += dtau
         res.iterations += spent  # the cost of the step, rejected attempts included
         unsettled = staggered and err > sol["stagger_tolerance"]
         jump = err_pred > 2 * tol or unsettled
-        P = run.commit("opening", res, err, cuts, passes, jump, unsettled)
+        P = run.commit("opening", res, err, cuts, at.passes, jump, unsettled)
         dtau_prev = dtau
         # the predictor's error sets the next step (staggered: it keeps the passes few)
         grow = 2.0 if err_pred == 0 else min(2.0, max(0.5, 0.9 * tol / err_pred))
         dtau = min(sol["max_step"], dtau * grow)
         state.tau, state.dtau, state.dtau_prev = tau, dtau, dtau_prev
         state.opening_steps += 1
-        state.hold_passes = by_jump_rule and (held or stag_cut < math.inf)
+        state.hold_passes = at.by_jump_rule and (held or stag_cut < math.inf)
         run.save_checkpoint()
         reason = _end_of_step(gap_test, state, P)
         if reason:
