@@ -90,9 +90,8 @@ def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False):
 
 
 def time_release(problem, n) -> dict:
-    """Mean wall times of assembling the release D and its gradient h, at the state
-    :func:`time_iterations` left (the history at rest: the forms' kernels cost the same
-    at any state)."""
+    """Mean wall times of assembling the release D and its gradient h at the problem's
+    initial state (w = 0, the history at rest). Along a curve, damaged states cost more."""
     h = fem_petsc.create_vector(problem.release_gradient)
     times = []
     for _ in range(n + 1):
