@@ -27,7 +27,7 @@ from .. import compat
 from ..errors import InputError, SolverStopped
 from ..fem.pathfollow import DissipationPath, PathSettings
 from ..fem.problem import TriadProblem, cell_widths, crack_band_ratio
-from ..fem.solver import BorderedNewton
+from ..fem.solver import BorderedNewton, NewtonResult
 from ..model import material_point
 from ..model.constitutive import Effects, TriadComposite
 from ..model.knit import plain_jersey
@@ -741,7 +741,7 @@ def _finish_jump(s, p, target, mode, sol, res, err):
 class _Attempt:
     """One try at an opening-phase step (:func:`_try_opening_step`)."""
 
-    res: object  # the NewtonResult, passes included
+    res: NewtonResult  # passes included
     #: the last pass's damage change (staggered), else the predictor's error
     err: float = 0.0
     #: the predictor's error against the converged state
