@@ -19,6 +19,7 @@ __all__ = [
     "ScalarType",
     "cell_dofs",
     "cell_size",
+    "CellSplitForm",
     "eval_expression",
     "expression",
     "form",
@@ -132,6 +133,95 @@ def form(a, form_options=None, jit_options=None):
 def expression(e, points, form_options=None, jit_options=None):
     """fem.Expression with the same options."""
     return fem.Expression(e, points, **_options(form_options, jit_options))
+
+
+class CellSplitForm:
+    """A form whose cell integrals ``dx(0)`` and ``dx(1)`` cover the cells a mask puts in
+    each part (:meth:`split`), compiled once: a new split re-creates the dolfinx Form
+    around the same kernels, with no JIT and no UFL analysis.
+
+    ``a`` is written with the measure :func:`split_measure` gives.
+    """
+
+    def __init__(self, a, msh, form_options=None, jit_options=None):
+        from dolfinx import jit
+
+        self.mesh, self.ufl_form = msh, a
+        opts = _options(form_options, jit_options)
+        fc, jo = opts.values()
+        self._ids = sorted({i.subdomain_id() for i in a.integrals()
+                            if i.integral_type() == "cell"})
+        self._other = self._other_domains(a)
+        if _NEW:
+            self._compiled = fem.compile_form(msh.comm, a, form_compiler_options=fc,
+                                              jit_options=jo)
+            self._coefficients = {c: c for c in ufl.algorithms.extract_coefficients(a)}
+            self._constants = {c: c for c in ufl.algorithms.analysis.extract_constants(a)}
+        else:
+            fc = dict(fc, scalar_type="double")
+            ufcx_form, self._module, self._code = jit.ffcx_jit(
+                msh.comm, a, form_compiler_params=fc, jit_params=jo)
+            self._ufcx = ufcx_form
+            original = a.coefficients()
+            self._coeffs = [original[ufcx_form.original_coefficient_position[i]]._cpp_object
+                            for i in range(ufcx_form.num_coefficients)]
+            self._consts = [c._cpp_object for c in a.constants()]
+            from dolfinx.cpp.fem import Form_float64
+            from dolfinx.fem.forms import FormMetaClass
+            self._cls = type("Form", (FormMetaClass, Form_float64), {})
+        self._spaces = [arg.ufl_function_space() for arg in a.arguments()]
+
+    @staticmethod
+    def _other_domains(a) -> dict:
+        """The facet (and vertex) integrals' domains, as the form gives them."""
+        data = next(iter(a.subdomain_data().values()), {})
+        kinds = ("exterior_facet", "interior_facet", "vertex")
+        if not _NEW:
+            from dolfinx import cpp
+
+            return {getattr(cpp.fem.IntegralType, k): data.get(k) for k in kinds}
+        other = {}
+        for kind in kinds:
+            if data.get(kind):
+                ids = sorted({i.subdomain_id() for i in a.integrals()
+                              if i.integral_type() == kind and i.subdomain_id() != "everywhere"})
+                itype = getattr(fem.IntegralType, kind)
+                other[itype] = fem.forms.get_integration_domains(itype, data[kind][0], ids)
+        return other
+
+    def split(self, part1: np.ndarray):
+        """The Form over the owned cells: ``dx(1)`` where ``part1`` (a boolean per local
+        cell) is true, ``dx(0)`` elsewhere."""
+        n_owned = self.mesh.topology.index_map(self.mesh.topology.dim).size_local
+        mask = np.asarray(part1[:n_owned], dtype=bool)
+        cells = {0: np.flatnonzero(~mask).astype(np.int32),
+                 1: np.flatnonzero(mask).astype(np.int32)}
+        if _NEW:
+            return fem.create_form(
+                self._compiled, self._spaces, self.mesh,
+                {fem.IntegralType.cell: [(i, cells[i]) for i in self._ids], **self._other},
+                self._coefficients, self._constants)
+        from dolfinx import cpp
+        from dolfinx.mesh import meshtags
+
+        order = np.arange(n_owned, dtype=np.int32)
+        tags = meshtags(self.mesh, self.mesh.topology.dim, order,
+                        mask.astype(np.int32))
+        subdomains = {cpp.fem.IntegralType.cell: tags, **self._other}
+        return self._cls(self._ufcx, [V._cpp_object for V in self._spaces], self._coeffs,
+                         self._consts, subdomains, self.ufl_form.ufl_domain().ufl_cargo(),
+                         self._module.ffi, self._code)
+
+
+def split_measure(msh, metadata):
+    """The dx of a :class:`CellSplitForm`: ``dx(0)`` and ``dx(1)`` (its cells are set by
+    each split)."""
+    from dolfinx.mesh import meshtags
+
+    tdim = msh.topology.dim
+    n = msh.topology.index_map(tdim).size_local
+    tags = meshtags(msh, tdim, np.arange(n, dtype=np.int32), np.ones(n, dtype=np.int32))
+    return ufl.Measure("dx", domain=msh, subdomain_data=tags, metadata=metadata)
 
 
 def eval_expression(expr, msh, cells) -> np.ndarray:

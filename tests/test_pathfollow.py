@@ -15,6 +15,7 @@ from petsc4py import PETSc
 
 import numpy as np
 import pytest
+import ufl
 from dolfinx import fem
 from dolfinx import mesh as dmesh
 from dolfinx.fem import petsc as fem_petsc
@@ -246,6 +247,101 @@ def test_the_weaker_of_two_rows_localises_and_the_other_unloads():
     st.destroy()
 
 
+
+def _two_rows_path(margin):
+    """The two weak rows of the test above followed under dissipation control with each
+    solve freezing the cells that ``margin`` times their drive does not damage (None:
+    none): (grips, histories, most cells frozen in a step)."""
+    model = _bar_model()
+    law = model.params.yarn_axial_damage
+    E = model.params.yarn.E_N
+    k_weak = law.eps_N0 + 1e-4
+
+    def peak(k):
+        return E * (1 - _omega(k, law)) * k
+    k_strong = brentq(lambda k: peak(k) - 1.001 * peak(k_weak), law.eps_N0, k_weak)
+    rows = [((2 * H, 3 * H), [k_strong]), ((6 * H, 7 * H), [k_weak])]
+    st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(6 * H, 7 * H), scheme="implicit",
+               weak_rows=rows, release=True)
+    st.solver.active_margin = margin
+    grips, kappas, frozen = [], [], 0
+    for targets, mode in (([0.5 * L * k_weak, 0.999 * L * k_weak], "grip"),
+                          ([H * (k_weak + 1e-6)], "opening"),
+                          ([1e-3 * peak(k_weak) * H * WIDTH] * 12, "dissipation")):
+        for target in targets:
+            assert st.follow([target], mode=mode).converged
+            grips.append(st.solver.lam)
+            kappas.append(st.problem.kappa_old.x.array.copy())
+            frozen = max(frozen, st.mesh.comm.allreduce(
+                int((~st.problem.active_cells()).sum()), op=MPI.SUM))
+    st.destroy()
+    return np.array(grips), np.array(kappas), frozen
+
+
+@pytest.mark.parametrize("margin", [1.0, 1.25])
+def test_frozen_cells_leave_the_converged_path_as_it_is(margin):
+    """Each solve freezes the cells where the drive grows no damage (their history held,
+    no damage derivative, no release). Along the two rows' path the grip and every
+    history are those of solves with every cell active, to Newton's tolerance; with the
+    margin 1.0 the loading cells start frozen too and are woken once the solve has
+    converged."""
+    grips, kappas, frozen = _two_rows_path(margin)
+    grips_all, kappas_all, frozen_all = _two_rows_path(None)
+    assert frozen_all == 0 and frozen > 0
+    np.testing.assert_allclose(grips, grips_all, rtol=1e-7, atol=0.0)
+    np.testing.assert_allclose(kappas, kappas_all, rtol=0.0, atol=1e-9)
+
+
+def test_the_split_forms_of_frozen_cells_are_the_held_forms():
+    """Residual, tangent, release and its gradient with half the cells frozen equal the
+    forms with every cell active and those cells' history held at kappa_n; with it free
+    they differ (the frozen part is not the active part). The residual is the one
+    compiled without the split, a dead load on a tagged side included."""
+    effects, triad, stretch, below = SEGMENTS["geometric triad softening"]
+    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [[0, 0], [1, 1]], [2, 2])
+    right = dmesh.locate_entities_boundary(msh, 1, lambda x: np.isclose(x[0], 1.0))
+    facets = dmesh.meshtags(msh, 1, right, np.full(right.size, 3, dtype=np.int32))
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
+    model = TriadComposite(triads=from_directions([triad], [1.0], [effects.geometric_stage]),
+                           effects=effects, plane=True)
+    # a dead load on a tagged side: the split keeps the facet integrals
+    p = TriadProblem(msh, model, "hencky", scheme="implicit", release=True,
+                     external=lambda v: 1e5 * v[0] * ds(3))
+    _set_stretch(p, stretch, 2)
+    p.kappa_old.x.array[:] = np.maximum(p.drive_values() - below, 0.0)
+    n = compat.num_local_cells(p.mesh)
+    y = dmesh.compute_midpoints(p.mesh, 2, np.arange(n, dtype=np.int32))[:, 1]
+    active = y > 0.5
+    comps = np.zeros(p.kappa_old.x.array.size, dtype=bool)
+    comps[p._q_index[~active].ravel()] = True
+
+    def assembled():
+        A = fem_petsc.assemble_matrix(p.jacobian)
+        A.assemble()
+        D = p.mesh.comm.allreduce(fem.assemble_scalar(p.release_form), op=MPI.SUM)
+        return A, _vector(p.residual), D, _vector(p.release_gradient)
+
+    p.free_history()
+    free = assembled()
+    p.hold_history(comps)
+    held = assembled()
+    # the residual compiled whole, without the split, the load included
+    whole = _vector(compat.form(
+        p.R_internal - 1e5 * ufl.TestFunctions(p.W)[0][0] * ds(3)))
+    whole.axpy(-1.0, held[1])
+    assert whole.norm() <= 1e-12 * held[1].norm()
+    p.set_active_cells(active)
+    np.testing.assert_array_equal(p.frozen_components(), comps)
+    split = assembled()
+    for a, b, c in zip(held, split, free):
+        if isinstance(a, float):
+            assert abs(b - a) <= 1e-12 * abs(c) and abs(c - a) > 1e-3 * abs(c)
+            continue
+        b.axpy(-1.0, a)
+        c.axpy(-1.0, a)
+        assert b.norm() <= 1e-12 * a.norm() and c.norm() > 1e-6 * a.norm()
+    assert held[2] > 0.0
+
 # -- finite-difference checks of the tangent and of the release's derivative ------------
 
 def _homogeneous_problem(effects, measure, dim, triad):
@@ -283,7 +379,8 @@ def test_points_that_cycle_follow_their_drive_or_are_held(hold):
     _set_stretch(p, (1.0, 1.10), 2)
     p.kappa_old.x.array[:] = p.drive_values()  # every component at its kink
     kappa_n = p.kappa_old.x.array.copy()
-    bounds = HistoryBounds(p, max_flips=2, hold=hold)
+    # every cell active (below the onset a cell would be frozen, its history held)
+    bounds = HistoryBounds(p, max_flips=2, hold=hold, margin=None)
     assert not bounds.observe()  # at kappa_n: not loading
     for stretch in (1.11, 1.09):  # loading, then unloading: two turns where it moves
         _set_stretch(p, (1.0, stretch), 2)

@@ -34,6 +34,8 @@ from ..model.kinematics import deformation_gradient, strain
 __all__ = ["SCHEMES", "TriadProblem", "cell_widths", "crack_band_ratio"]
 
 SCHEMES = ("implex", "staggered", "implicit")
+#: the split measure's parts (implicit scheme): cells where damage may grow, frozen ones
+ACTIVE, FROZEN = 1, 0
 
 
 def cell_widths(msh, normal_axis=None) -> np.ndarray:
@@ -154,32 +156,36 @@ class TriadProblem:
         # updates there are unbounded.
         self.T = model.stress(self.H, damage_t)
         dw = ufl.TestFunction(self.W)
-        dH = ufl.derivative(self.H, self.w, dw)
-        work = ufl.inner(self.T, dH)
-        # IMPL-EX: a point where every mechanism is at the cap is broken. It carries a
-        # residual stiffness on the linear strain instead of the damaged law on H: its
-        # finite-strain kinematics would be evaluated on cells that neighbours crush or
-        # invert (NaN for Hencky), though they carry nothing.
-        if self.broken is not None:
-            eps = _linear_strain(u, e33)
-            # PDMS alone as the residual material: a small form, and enough to keep the
-            # broken points' dofs regular
-            T_res = (1 - damage_cap) * isotropic_stress(model.params.matrix, eps)
-            work = ufl.conditional(self.broken, ufl.inner(T_res, ufl.derivative(eps, self.w, dw)),
-                                   work)
-            self._T_res, self._eps = T_res, eps
-        if self.plane and model.thickness != "plane_stress":
-            # F_33 does not depend on e33 here: its equation E e33 = 0 keeps the mixed
-            # space (and everything built on it) as in plane stress
-            work = work + model.params.matrix.E * e33 * ufl.split(dw)[1]
-        self.R_internal = work * self.dx
-        R = self.R_internal
+        self.R_internal = self._virtual_work(self.T, u, e33, dw, damage_cap) * self.dx
+        if self._split is not None:
+            # implicit: the cells where no damage can grow carry the stress at kappa_n
+            # (no damage derivative) and no release (set_active_cells)
+            T_n = model.stress(self.H, self._damage_n)
+            dxs = self._split
+            R = (self._virtual_work(self.T, u, e33, dw, damage_cap) * dxs(ACTIVE)
+                 + self._virtual_work(T_n, u, e33, dw, damage_cap) * dxs(FROZEN))
+        else:
+            R = self.R_internal
         if external is not None:
             R = R - external(v)
         J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
         self._energy_forms(damage_psi, broken_psi)
-        self.residual = compat.form(R)
-        self.jacobian = compat.form(J)
+        if self._split is not None:
+            self._split_forms = {"residual": compat.CellSplitForm(R, msh),
+                                 "jacobian": compat.CellSplitForm(J, msh)}
+            if self._release is not None:
+                rel = self._release * dxs(ACTIVE)
+                self._split_forms.update(
+                    release_form=compat.CellSplitForm(rel, msh),
+                    release_gradient=compat.CellSplitForm(
+                        ufl.derivative(rel, self.w, ufl.TestFunction(self.W)), msh))
+            n_cells = compat.num_local_cells(msh)
+            self._active = np.ones(n_cells, dtype=bool)
+            self._frozen = np.zeros(self.kappa_old.x.array.size, dtype=bool)
+            self._forms = {k: f.split(self._active) for k, f in self._split_forms.items()}
+        else:
+            self._forms = {"residual": compat.form(R), "jacobian": compat.form(J),
+                           "release_form": None, "release_gradient": None}
         self._output_expr = self._build_output_expr()
         F2 = self.F
         detF = F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0] if self.plane else ufl.det(F2)
@@ -188,6 +194,82 @@ class TriadProblem:
         self._jacobian_expr = compat.expression(detF, self.q_points)
         self._damage_cap = damage_cap
         self._damage_memo = []
+
+    def _virtual_work(self, T, u, e33, dw, damage_cap):
+        """T : dH[dw] per unit volume, with the broken points' residual law and, where the
+        thickness strain is not solved, the e33 row."""
+        work = ufl.inner(T, ufl.derivative(self.H, self.w, dw))
+        # a point where every mechanism is at the cap is broken. It carries a residual
+        # stiffness on the linear strain instead of the damaged law on H: its
+        # finite-strain kinematics would be evaluated on cells that neighbours crush or
+        # invert (NaN for Hencky), though they carry nothing.
+        if self.broken is not None:
+            eps = _linear_strain(u, e33)
+            # PDMS alone as the residual material: a small form, and enough to keep the
+            # broken points' dofs regular
+            T_res = (1 - damage_cap) * isotropic_stress(self.model.params.matrix, eps)
+            work = ufl.conditional(self.broken, ufl.inner(T_res, ufl.derivative(eps, self.w, dw)),
+                                   work)
+            self._T_res, self._eps = T_res, eps
+        if self.plane and self.model.thickness != "plane_stress":
+            # F_33 does not depend on e33 here: its equation E e33 = 0 keeps the mixed
+            # space (and everything built on it) as in plane stress
+            work = work + self.model.params.matrix.E * e33 * ufl.split(dw)[1]
+        return work
+
+    # -- the forms the solver assembles ------------------------------------------------
+    @property
+    def residual(self):
+        """The residual form (the internal virtual work minus the external load's)."""
+        return self._forms["residual"]
+
+    @property
+    def jacobian(self):
+        """Its derivative, the consistent tangent."""
+        return self._forms["jacobian"]
+
+    @property
+    def release_form(self):
+        """Implicit scheme with ``release``: the secant energy released by the step's damage
+        growth, D (None otherwise)."""
+        return self._forms.get("release_form")
+
+    @property
+    def release_gradient(self):
+        """h = dD/dw (None without the release form)."""
+        return self._forms.get("release_gradient")
+
+    def active_cells(self) -> np.ndarray:
+        """Implicit scheme: which local cells the forms let damage grow in (a copy)."""
+        return self._active.copy() if self._split is not None else \
+            np.ones(compat.num_local_cells(self.mesh), dtype=bool)
+
+    def set_active_cells(self, active: np.ndarray) -> None:
+        """Implicit scheme: let damage grow only in these local cells (a boolean each).
+        The others are frozen: their history is held at kappa_n, their forms carry the
+        stress at kappa_n without its damage derivative, and they release nothing, so
+        the forms cost what the undamaged parts of the model cost there. Newly active
+        cells' history is freed (max(kappa_n, drive))."""
+        if self._split is None:
+            return
+        active = np.asarray(active, dtype=bool)
+        if np.array_equal(active, self._active):
+            return
+        woken = np.zeros_like(self._frozen)
+        woken[self._q_index[active & ~self._active].ravel()] = True
+        self._active = active.copy()
+        self._frozen[:] = False
+        self._frozen[self._q_index[~active].ravel()] = True
+        self._forms = {k: f.split(active) for k, f in self._split_forms.items()}
+        kn = self.kappa_old.x.array
+        self.kappa_lower.x.array[woken] = kn[woken]
+        self.kappa_upper.x.array[woken] = self.UNBOUNDED
+        self.hold_history(self._frozen)
+
+    def frozen_components(self) -> np.ndarray:
+        """Boolean mask of the history components in frozen cells (a copy)."""
+        return self._frozen.copy() if self._split is not None else \
+            np.zeros(self.kappa_old.x.array.size if self.has_history else 0, dtype=bool)
 
     def _energy_forms(self, damage_psi, broken_psi):
         """The secant energy per owned cell, the matrix's and the yarns' (a DG0 test
@@ -215,7 +297,7 @@ class TriadProblem:
         ``release``: also the release form and its derivative (implicit scheme)."""
         msh, model, measure, scheme = self.mesh, self.model, self.measure, self.scheme
         nh = model.n_history
-        self.release_form = self.release_gradient = None
+        self._split = self._release = None
         if nh:
             Q = compat.quadrature_space(msh, quadrature_degree, nh)
             self.kappa_old = fem.Function(Q, name="kappa_old")
@@ -256,15 +338,17 @@ class TriadProblem:
             self._damage_expr = compat.expression(
                 ufl.as_vector([omega_m if omega_m is not None else 0.0]
                               + [o if o is not None else 0.0 for o in omega_mu]), self.q_points)
+            self._damage_n = damage_n
+            if scheme == "implicit":
+                self._split = compat.split_measure(msh, self.dx.metadata())
             if release and scheme == "implicit":
                 # the secant energy the step's damage growth releases at the current state
-                # (dissipation control's constraint) and its derivative
+                # (dissipation control's constraint); its form and derivative are built
+                # with the residual's split of the cells
                 rel = model.release(self.H, damage_n, damage_t)
                 if self.release_region is not None:
                     rel = self.release_region * rel
-                self.release_form = compat.form(rel * self.dx)
-                self.release_gradient = compat.form(
-                    ufl.derivative(rel * self.dx, self.w, ufl.TestFunction(self.W)))
+                self._release = rel
         else:
             damage = damage_t = (None, [None] * len(model.triads))
             self.broken = None
@@ -329,8 +413,13 @@ class TriadProblem:
         if not self.has_history:
             return
         if self.scheme == "implicit":
-            self.kappa_new[:] = np.maximum(self.kappa_old.x.array,
-                                           self.history_in_forms(self.drive_values()))
+            drive = self.drive_values()
+            forms = self.history_in_forms(drive)
+            if self._split is not None:
+                # a frozen point whose drive rose without growing its damage (below the
+                # onset) takes the drive, as an active one would
+                forms[self._frozen] = drive[self._frozen]
+            self.kappa_new[:] = np.maximum(self.kappa_old.x.array, forms)
             return
         vals = self._eval(self._kappa_expr)
         self.kappa_new[self._q_index.ravel()] = vals.ravel()
@@ -351,9 +440,12 @@ class TriadProblem:
                           np.minimum(drive, self.kappa_upper.x.array))
 
     def free_history(self) -> None:
-        """Every point's history max(kappa_n, drive): backward Euler."""
+        """Every point's history max(kappa_n, drive): backward Euler (a frozen cell's is
+        held at kappa_n, :meth:`set_active_cells`)."""
         self.kappa_lower.x.array[:] = self.kappa_old.x.array
         self.kappa_upper.x.array[:] = self.UNBOUNDED
+        if self._split is not None:
+            self.hold_history(self._frozen)
 
     def hold_history(self, mask: np.ndarray) -> None:
         """Hold these components at kappa_n (unloading, whatever the drive)."""

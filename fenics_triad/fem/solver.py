@@ -25,6 +25,14 @@ will be committed (max(kappa_n, drive)) by more than ``history_tolerance`` in da
 switched (a point that followed its drive below kappa_n is held at kappa_n, a held
 point follows its drive) and the solve goes on, up to ``max_rounds`` times (HistoryBounds).
 
+Most of a specimen cannot damage within a step: it is elastic, below its laws' onsets, or
+unloading behind the crack. Each solve freezes the cells where even 1.25 times the drive
+of its starting state grows no damage (the problem's ``set_active_cells``): their history
+is held at kappa_n and their forms carry no damage derivative and no release, which cuts
+the Jacobian and the release forms to the active cells' cost. A frozen cell whose drive
+grows damage once the solve has converged is woken and the solve goes on, so the
+converged state is the one every cell active would give.
+
 A failed factorisation, a NaN/Inf or too many iterations is a failed step; the caller
 restores the last converged state and cuts the step.
 """
@@ -86,11 +94,53 @@ class HistoryBounds:
     ``follow_history``): which points cycle between loading and unloading, and whether
     the converged history is the one the step will commit."""
 
-    def __init__(self, problem, max_flips: int = 2, hold: bool = False):
+    #: a cell stays active while a drive this many times the present one would grow its
+    #: damage (a frozen one that loads after all is woken when the solve has converged)
+    MARGIN = 1.25
+
+    def __init__(self, problem, max_flips: int = 2, hold: bool = False, margin=MARGIN):
         self.p, self.max_flips, self.hold = problem, max_flips, hold
+        # margin None: every cell active
+        problem.set_active_cells(self.cells_that_may_load(margin) if margin is not None
+                                 else np.ones_like(problem.active_cells()))
         problem.free_history()
         self.flips = np.zeros(problem.kappa_old.x.array.size, dtype=np.int32)
         self._loading = None
+
+    def _growing(self, drive: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+        """Per local cell: the history max(kappa_n, drive) grows a damage by more than
+        ``tolerance`` at one of its points."""
+        p = self.p
+        kn = p.kappa_old.x.array
+        grow = p.damage_values(np.maximum(kn, drive)) - p.damage_values(kn)
+        return (grow.max(axis=1) > tolerance).reshape(compat.num_local_cells(p.mesh), -1) \
+            .any(axis=1)
+
+    def cells_that_may_load(self, margin: float) -> np.ndarray:
+        """Local cells where ``margin`` times the present drive would grow damage."""
+        return self._growing(margin * self.p.drive_values())
+
+    def wake(self, tolerance: float = 1e-8) -> int:
+        """Activate the frozen cells where the present drive grows damage by more than
+        ``tolerance``; how many (on all ranks)."""
+        p = self.p
+        active = p.active_cells()
+        woken = self._growing(p.drive_values(), tolerance) & ~active
+        n = p.mesh.comm.allreduce(int(woken.sum()), op=MPI.SUM)
+        if n:
+            log.debug("  %d frozen cells load: woken", n)
+            p.set_active_cells(active | woken)
+        return n
+
+    def wake_all(self) -> bool:
+        """Activate every frozen cell; False if there was none (on all ranks)."""
+        p = self.p
+        active = p.active_cells()
+        if not p.mesh.comm.allreduce(bool((~active).any()), op=MPI.LOR):
+            return False
+        log.debug("  the release is not controllable: every frozen cell woken")
+        p.set_active_cells(np.ones_like(active))
+        return True
 
     def observe(self) -> bool:
         """Count the turns of each component at the current iterate; a component past
@@ -160,12 +210,15 @@ class BorderedNewton:
             may differ from the one committed before the solve goes another round.
         accept_mismatch: after ``max_rounds`` rounds, the largest such difference that
             is still accepted (the state lags the committed history there by that much).
+        active_margin: implicit scheme: each solve freezes the cells where this many
+            times the starting state's drive grows no damage (HistoryBounds); None: none.
     """
 
     def __init__(self, problem, bcs, grip_dofs, constraint=None, rtol=1e-8, atol=1e-10,
                  max_iterations=25, release_rtol=1e-2, max_flips=2, history_tolerance=1e-2,
-                 accept_mismatch=0.05, max_rounds=4):
+                 accept_mismatch=0.05, max_rounds=4, active_margin=HistoryBounds.MARGIN):
         self.p, self.bcs = problem, list(bcs)
+        self.active_margin = active_margin
         self.rtol, self.atol, self.max_iterations = rtol, atol, max_iterations
         self.release_rtol = release_rtol
         self.max_flips, self.history_tolerance = max_flips, history_tolerance
@@ -280,18 +333,28 @@ class BorderedNewton:
             raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
         limit = self.max_iterations if max_iterations is None else max_iterations
         implicit = self.p.scheme == "implicit" and self.p.has_history
-        bounds = HistoryBounds(self.p, self.max_flips, hold) if implicit else None
+        bounds = HistoryBounds(self.p, self.max_flips, hold, self.active_margin) \
+            if implicit else None
         if implicit and history is not None:
+            # every cell active: the forms' history is not kappa_n anywhere
+            self.p.set_active_cells(np.ones_like(self.p.active_cells()))
             self.p.kappa_lower.x.array[:] = history
             self.p.kappa_upper.x.array[:] = history
             bounds = None
-        iterations = 0
-        for rounds in range(self.max_rounds + 1):
+        iterations, rounds, wakes = 0, 0, 0
+        while True:
             res = self._iterate(target, mode, reuse, bounds, limit)
             res.iterations += iterations
             iterations = res.iterations
+            if (bounds is not None and res.reason == "constraint not controllable"
+                    and wakes < self.max_rounds and bounds.wake_all()):
+                wakes += 1  # the frozen cells held all that could release
+                continue
             if not res.converged or bounds is None:
                 return res
+            if wakes < self.max_rounds and bounds.wake():
+                wakes += 1  # a frozen cell loads: solve again with it active
+                continue
             healed, worst, per_point = bounds.mismatch()
             res.history_mismatch = worst
             if worst <= self.history_tolerance:
@@ -301,6 +364,7 @@ class BorderedNewton:
             log.debug("  round %d: history off by %.3g at %d points", rounds, worst,
                       int((per_point > self.history_tolerance).sum()))
             bounds.switch(per_point > self.history_tolerance)
+            rounds += 1
         # a history that lags its drive somewhere is taken (that point loads in the next
         # step); one that healed is not: the release it balances is not the step's
         if res.history_mismatch <= self.accept_mismatch and healed <= self.history_tolerance:
