@@ -4,9 +4,13 @@ Both on the same gap-test mesh and the same mixed space (P1 u, DG0 e33, plane st
 measured in one run. One iteration = assemble the Jacobian and residual, factorise with
 MUMPS and solve. Prints one JSON object; the figure is ``ratio`` (full / neo-Hookean).
 
-Under dissipation control an iteration also assembles the release D (a scalar) and its
-gradient h = dD/dw, and its line search evaluates D at each trial: ``release`` gives
-their mean times and ``dissipation_iteration_s``, the iteration with one of each.
+Under dissipation control (the implicit scheme) an iteration assembles the implicit
+forms, which carry the damage laws' derivatives where damage can grow, and the release D
+(a scalar) and its gradient h = dD/dw. Each solve freezes the cells where no damage can
+grow: there the forms carry the stress at kappa_n alone and no release. ``implicit``
+times the Jacobian, residual, D and h with every cell active and with every cell frozen,
+the two ends of a curve's range; ``dissipation_iteration_s`` is the iteration with every
+cell active (its Jacobian and residual, one D and one h, the same LU).
 
     python benchmarks/iteration_cost.py [SCENE] [--iterations N]
     mpirun -n 2 python benchmarks/iteration_cost.py
@@ -91,7 +95,7 @@ def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False):
 
 def time_release(problem, n) -> dict:
     """Mean wall times of assembling the release D and its gradient h at the problem's
-    initial state (w = 0, the history at rest). Along a curve, damaged states cost more."""
+    state."""
     h = fem_petsc.create_vector(problem.release_gradient)
     times = []
     for _ in range(n + 1):
@@ -106,6 +110,18 @@ def time_release(problem, n) -> dict:
     h.destroy()
     value, gradient = np.mean(times[1:], axis=0)
     return dict(release_s=float(value), release_gradient_s=float(gradient))
+
+
+def time_implicit(problem, n) -> dict:
+    """The implicit forms' phases (time_iterations) and D and h, with every cell active and
+    with every cell frozen (history at rest, the uniform stretch of time_iterations)."""
+    out = {}
+    for name, active in (("active", True), ("frozen", False)):
+        problem.set_active_cells(np.full(problem.active_cells().size, active))
+        problem.free_history()
+        out[name] = dict(time_iterations(problem.w, problem.residual, problem.jacobian, n,
+                                         phases=True), **time_release(problem, n))
+    return out
 
 
 def main(argv=None):
@@ -125,15 +141,18 @@ def main(argv=None):
     nh = time_iterations(w_nh, R_nh, J_nh, a.iterations, phases=True)
     t_full, t_nh = full["total_s"], nh["total_s"]
     gap_test.solver.destroy()
-    # the same model built for dissipation control, for its release forms
+    # the same model built for dissipation control: the implicit forms and the release
     dissipation = GapTest(load_scene(a.scene, DISSIPATION), comm)
-    release = time_release(dissipation.problem, a.iterations)
+    implicit = time_implicit(dissipation.problem, a.iterations)
     dissipation.solver.destroy()
+    act = implicit["active"]
     peak = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, op=MPI.MAX)
     out = dict(ratio=t_full / t_nh, seconds_per_iteration_full=t_full,
                seconds_per_iteration_neo_hookean=t_nh, n_dofs=gap_test.n_dofs, ranks=comm.size,
                iterations=a.iterations, phases_full=full, phases_neo_hookean=nh,
-               release=release, dissipation_iteration_s=t_full + sum(release.values()),
+               implicit=implicit,
+               dissipation_iteration_s=act["total_s"] + act["release_s"]
+               + act["release_gradient_s"],
                build_s_full=t_build_full,
                build_s_neo_hookean=t_build_nh, peak_rss_MiB=peak / 1024,
                scene=str(a.scene))

@@ -135,14 +135,21 @@ def iteration_cost_table(path: Path) -> str:
     for k in [*phases, "total_s"]:
         lines.append(f"| {names.get(k, k)} | {1e3 * full[k]:.2f} | {1e3 * nh[k]:.2f} "
                      f"| {full[k] / nh[k]:.2f} |")
-    release = d.get("release")
-    if release:  # what dissipation control adds: D and h = dD/dw
-        for k, name in (("release_s", "release D (dissipation control)"),
-                        ("release_gradient_s", "its gradient h (dissipation control)")):
-            lines.append(f"| {name} | {1e3 * release[k]:.2f} | | |")
+    imp = d.get("implicit")
+    if imp:  # dissipation control's implicit forms, every cell active and every one frozen
+        lines += ["", "| implicit scheme, per iteration [ms] | every cell active "
+                  "| every cell frozen |", "|---|---:|---:|"]
+        rows = {"jacobian_s": "Jacobian assembly", "residual_s": "residual assembly",
+                "lu_s": "LU factorisation and solve", "release_s": "release D",
+                "release_gradient_s": "its gradient h"}
+        for k, name in rows.items():
+            lines.append(f"| {name} | {1e3 * imp['active'][k]:.2f} "
+                         f"| {1e3 * imp['frozen'][k]:.2f} |")
+        total = {n: sum(imp[n][k] for k in rows) for n in ("active", "frozen")}
         lines.append(f"| one iteration under dissipation control | "
-                     f"{1e3 * d['dissipation_iteration_s']:.2f} | {1e3 * nh['total_s']:.2f} "
-                     f"| {d['dissipation_iteration_s'] / nh['total_s']:.2f} |")
+                     f"{1e3 * total['active']:.2f} ({total['active'] / nh['total_s']:.2f}x "
+                     f"neo-Hookean) | {1e3 * total['frozen']:.2f} "
+                     f"({total['frozen'] / nh['total_s']:.2f}x) |")
     return ("\n".join(lines) + f"\n\n`{Path(d['scene']).name}`, {d['n_dofs']} dofs, "
             f"{d['iterations']} iterations each. {caption([d.get('run')])}\n")
 

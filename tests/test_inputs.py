@@ -425,6 +425,23 @@ def test_progress_goes_to_stderr_wherever_it_goes(tmp_path):
         assert "complete" in so.read_text().splitlines()[-1]
 
 
+def test_a_restarted_run_s_progress_keeps_the_largest_force_before_it():
+    """After a restart the progress line's P_max is the run's, not the restart's own."""
+    import io
+
+    from fenics_triad.gaptest.progress import Progress
+    stream = io.StringIO()
+    progress = Progress(MPI.COMM_WORLD, "log", 0.0, stream=stream)
+    progress.resume(67.5)
+    row = dict(step=954, phase="opening", control="dissipation", displacement_m=7.1e-3,
+               force_N=20.2, max_omega_matrix=1.0, max_omega_yarn=0.5, wall_s=895.0)
+    progress(row)
+    progress(dict(row, step=955, force_N=70.0))
+    if MPI.COMM_WORLD.rank == 0:  # progress prints on rank 0 only
+        lines = stream.getvalue().splitlines()
+        assert "(max 67.500)" in lines[0] and "(max 70.000)" in lines[1]
+
+
 def test_docker_builds_from_the_set_up_of_a_bare_machine():
     """The image installs scripts/debian-packages.txt and runs scripts/setup.sh, the same
     as a bare machine, and the host's .venv and results stay out of its context."""

@@ -103,6 +103,9 @@ class HistoryBounds:
         # margin None: every cell active
         problem.set_active_cells(self.cells_that_may_load(margin) if margin is not None
                                  else np.ones_like(problem.active_cells()))
+        if log.isEnabledFor(logging.DEBUG):
+            log.debug("  %d cells active", problem.mesh.comm.allreduce(
+                int(problem.active_cells().sum()), op=MPI.SUM))
         problem.free_history()
         self.flips = np.zeros(problem.kappa_old.x.array.size, dtype=np.int32)
         self._loading = None

@@ -47,6 +47,10 @@ class Progress:
         self._bar, self._last, self._key, self._t0 = None, -1e300, None, time.perf_counter()
         self.P_max = 0.0
 
+    def resume(self, P_max: float) -> None:
+        """A restarted run: the largest force (N) of the steps before it."""
+        self.P_max = max(self.P_max, P_max)
+
     def __call__(self, row: dict) -> None:
         if self.mode == "none":
             return

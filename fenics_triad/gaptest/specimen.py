@@ -384,6 +384,8 @@ class GapTestRun:
         if checkpoint_data is not None:
             checkpoint.restore(checkpoint_data, gap_test, self)
             self.wall0 -= self.state.wall_s  # wall time and factorisations over every run
+            if hasattr(progress, "resume"):
+                progress.resume(self.state.P_max)
         else:
             checkpoint.write_scene(out, scene, gap_test.comm)
         self.factorised_before = self.state.factorisations
