@@ -29,6 +29,7 @@ __all__ = [
     "quadrature_points",
     "quadrature_space",
     "scalar_space",
+    "split_measure",
     "vector_space",
 ]
 
