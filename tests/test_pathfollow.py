@@ -214,9 +214,9 @@ def test_the_critical_mode_is_the_tangent_s_eigenpair_nearest_zero():
     st.destroy()
 
 
-def test_the_weaker_of_two_rows_localises_and_the_other_unloads():
-    """Two weak rows whose peaks are 0.1% apart: under dissipation control all damage
-    goes to the weaker one, the other keeps its history (it unloads elastically)."""
+def _two_rows():
+    """A strip with two weak rows whose peaks are 0.1% apart (the weaker in the band):
+    (strip, the weaker row's history, the stronger's, the weaker's peak stress)."""
     model = _bar_model()
     law = model.params.yarn_axial_damage
     E = model.params.yarn.E_N
@@ -228,9 +228,16 @@ def test_the_weaker_of_two_rows_localises_and_the_other_unloads():
     rows = [((2 * H, 3 * H), [k_strong]), ((6 * H, 7 * H), [k_weak])]
     st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(6 * H, 7 * H), scheme="implicit",
                weak_rows=rows, release=True)
+    return st, k_weak, k_strong, peak(k_weak)
+
+
+def test_the_weaker_of_two_rows_localises_and_the_other_unloads():
+    """Two weak rows whose peaks are 0.1% apart: under dissipation control all damage
+    goes to the weaker one, the other keeps its history (it unloads elastically)."""
+    st, k_weak, k_strong, peak_weak = _two_rows()
     assert st.follow([0.5 * L * k_weak, 0.999 * L * k_weak]).converged
     assert st.follow([H * (k_weak + 1e-6)], mode="opening").converged
-    path = st.follow([1e-3 * peak(k_weak) * H * WIDTH] * 30, mode="dissipation")
+    path = st.follow([1e-3 * peak_weak * H * WIDTH] * 30, mode="dissipation")
     assert path.converged, path.reason
     p = st.problem
     y = dmesh.compute_midpoints(st.mesh, 2, np.arange(compat.num_local_cells(st.mesh),
@@ -247,27 +254,16 @@ def test_the_weaker_of_two_rows_localises_and_the_other_unloads():
     st.destroy()
 
 
-
 def _two_rows_path(margin):
     """The two weak rows of the test above followed under dissipation control with each
     solve freezing the cells that ``margin`` times their drive does not damage (None:
     none): (grips, histories, most cells frozen in a step)."""
-    model = _bar_model()
-    law = model.params.yarn_axial_damage
-    E = model.params.yarn.E_N
-    k_weak = law.eps_N0 + 1e-4
-
-    def peak(k):
-        return E * (1 - _omega(k, law)) * k
-    k_strong = brentq(lambda k: peak(k) - 1.001 * peak(k_weak), law.eps_N0, k_weak)
-    rows = [((2 * H, 3 * H), [k_strong]), ((6 * H, 7 * H), [k_weak])]
-    st = Strip(model, width=WIDTH, length=L, nx=1, ny=NY, band=(6 * H, 7 * H), scheme="implicit",
-               weak_rows=rows, release=True)
+    st, k_weak, _, peak_weak = _two_rows()
     st.solver.active_margin = margin
     grips, kappas, frozen = [], [], 0
     for targets, mode in (([0.5 * L * k_weak, 0.999 * L * k_weak], "grip"),
                           ([H * (k_weak + 1e-6)], "opening"),
-                          ([1e-3 * peak(k_weak) * H * WIDTH] * 12, "dissipation")):
+                          ([1e-3 * peak_weak * H * WIDTH] * 12, "dissipation")):
         for target in targets:
             assert st.follow([target], mode=mode).converged
             grips.append(st.solver.lam)
