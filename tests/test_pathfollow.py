@@ -322,8 +322,8 @@ def test_the_split_forms_of_frozen_cells_are_the_held_forms():
     p.hold_history(comps)
     held = assembled()
     # the residual compiled whole, without the split, the load included
-    whole = _vector(compat.form(
-        p.R_internal - 1e5 * ufl.TestFunctions(p.W)[0][0] * ds(3)))
+    v = ufl.split(p.R_internal.arguments()[0])[0]  # the residual's own test function
+    whole = _vector(compat.form(p.R_internal - 1e5 * v[0] * ds(3)))
     whole.axpy(-1.0, held[1])
     assert whole.norm() <= 1e-12 * held[1].norm()
     p.set_active_cells(active)
@@ -363,6 +363,66 @@ def _set_stretch(p, stretch, dim):
                                              (ly - 1) * x[1] + 0.02 * x[0],
                                              -0.05 * x[2]]))
     p.w.x.scatter_forward()
+
+
+class _ScriptedSolver:
+    """A BorderedNewton stand-in whose solves return scripted results (converged,
+    iterations, released) and record the hold each was asked for."""
+
+    def __init__(self, script):
+        self.script, self.holds, self.lam, self.c = list(script), [], 0.0, object()
+        self._released = 0.0
+        self.p = _ScriptedProblem()
+
+    def solve(self, target, mode, max_iterations=None, hold=False):
+        from fenics_triad.fem.solver import NewtonResult
+
+        converged, iterations, released = self.script.pop(0)
+        self.holds.append((mode, hold))
+        self._released = released if released is not None else target
+        return NewtonResult(converged, iterations, 0.0, "" if converged else "no convergence")
+
+    def released(self):
+        return self._released
+
+    def opening(self):
+        return 0.0
+
+
+class _ScriptedProblem:
+    scheme, has_history, release_form = "implicit", True, object()
+
+    def __init__(self):
+        self.w = dataclasses.make_dataclass("W", ["x"])(
+            dataclasses.make_dataclass("X", ["array"])(np.zeros(3)))
+
+    def update(self):
+        pass
+
+    def min_jacobian(self):
+        return 1.0
+
+
+def test_dissipation_steps_hold_cycling_points_and_size_by_the_solve_that_converged():
+    """DissipationPath: a dissipation solve holds the points that cycle from its first
+    attempt (an opening solve follows their drive first), and the next step's size
+    follows the iterations of the solve that converged, not of the attempt cut before
+    it: 3 iterations against a target of 4 grow it by 0.5^(-1/4)."""
+    from fenics_triad.fem.pathfollow import DissipationPath, PathSettings
+
+    solver = _ScriptedSolver([(True, 3, 0.2),  # an opening step that releases 0.2
+                              (False, 16, None), (True, 3, None)])  # failed, then cut
+    path = DissipationPath(solver, PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0,
+                                                switch_release=1e-3))
+    first = path.step()
+    path.accepted(first, 1e-5)
+    assert first.mode == "opening" and path.mode == "dissipation"
+    second = path.step()
+    path.accepted(second, 1e-6)
+    assert solver.holds == [("opening", False), ("dissipation", True), ("dissipation", True)]
+    assert second.cuts == 1 and second.size == pytest.approx(0.1)
+    assert second.result.iterations == 19 and second.converged_iterations == 3
+    assert path.sizes["dissipation"] == pytest.approx(0.1 * 0.5 ** (-1 / 4))
 
 
 @pytest.mark.parametrize("hold", [False, True])

@@ -11,10 +11,13 @@ controls:
   jumped;
 - ``grip`` for the tail, when the caller hands it over (:meth:`DissipationPath.to_grip`).
 
-Step sizes follow Newton's iteration count (target ``target_iterations``: grow by at
-most ``growth``, shrink by 0.5^((n - target)/4), as PyFEM's dissipated-energy solver
-does), ``dtau`` is capped by ``release_cap``. A dissipation step is predicted by
-extrapolating (w, lambda) from the last two. A failed solve is cut by ``cut``; below
+Step sizes follow the iteration count of the solve that converged (target
+``target_iterations``: grow by at most ``growth``, shrink by 0.5^((n - target)/4), as
+PyFEM's dissipated-energy solver does; attempts that failed at a larger size were cut
+already), ``dtau`` is capped by ``release_cap``. A dissipation step is predicted by
+extrapolating (w, lambda) from the last two, and its points that turn between loading
+and unloading twice are held at kappa_n (under the other controls only once a solve of
+the step has failed; HistoryBounds). A failed solve is cut by ``cut``; below
 ``switch_release`` a dissipation step gives way to opening control (nothing releases
 there any more: an arrested crack reloads), and an opening step that releases more than
 ``release_cap`` is cut and handed back. A dissipation step whose grip moves more than 4x
@@ -70,13 +73,15 @@ class PathSettings:
 @dataclasses.dataclass
 class StepOutcome:
     """A converged step: its control, size, Newton result (iterations of every attempt,
-    failed ones included), cuts and the energy its damage released."""
+    failed ones included), cuts, the energy its damage released and the iterations of the
+    solve that converged (what the next step's size follows)."""
 
     mode: str
     size: float
     result: NewtonResult
     cuts: int
     released: float
+    converged_iterations: int = 0
 
 
 class DissipationPath:
@@ -132,7 +137,7 @@ class DissipationPath:
         than three times."""
         problem, solver, st = self.problem, self.solver, self.settings
         w_n, lam_n, c_n = problem.w.x.array.copy(), solver.lam, solver.opening()
-        cuts, spent, perturbed, handovers, hold = 0, 0, False, 0, False
+        cuts, spent, perturbed, handovers, held = 0, 0, False, 0, False
         while True:
             mode, size = self.mode, self.sizes[self.mode]
             if mode == "dissipation":
@@ -140,6 +145,9 @@ class DissipationPath:
             if perturbed:
                 self.perturb()
             target = {"opening": c_n + size, "grip": lam_n + size, "dissipation": size}[mode]
+            # points that cycle between loading and unloading are held at kappa_n under
+            # dissipation control, and under the others once a solve of the step failed
+            hold = held or mode == "dissipation"
             res = solver.solve(target, mode, max_iterations=st.max_iterations, hold=hold)
             spent += res.iterations
             released = solver.released() if res.converged and problem.has_history else 0.0
@@ -149,14 +157,14 @@ class DissipationPath:
                 res.converged, refused = not res.reason, bool(res.reason)
             if res.converged:
                 problem.update()
-                res.iterations = spent
-                return StepOutcome(mode, size, res, cuts, released)
+                last, res.iterations = res.iterations, spent
+                return StepOutcome(mode, size, res, cuts, released, last)
             problem.w.x.array[:] = w_n
             solver.lam = lam_n
             if not hold and problem.has_history and not refused:
                 # Newton did not converge: again at the same size, the points that cycle
                 # held (HistoryBounds), and so for the rest of the step
-                hold = True
+                held = True
                 log.debug("%s step %.3g failed (%s): again with cycling points held", mode,
                           size, res.reason)
                 continue
@@ -280,7 +288,8 @@ class DissipationPath:
                   outcome.mode, outcome.size, outcome.result.iterations, outcome.cuts,
                   outcome.released, outcome.result.history_mismatch)
         self._travel = (self._travel + [self.solver.lam])[-7:]
-        mode, n = outcome.mode, outcome.result.iterations
+        # the solve at the size taken: the failed attempts at larger sizes were cut already
+        mode, n = outcome.mode, outcome.converged_iterations
         if mode == "jump":
             self._trail.clear()
             return

@@ -158,12 +158,11 @@ class HistoryBounds:
         cycling = (self.flips >= self.max_flips) & ~held & ~following
         changed = p.mesh.comm.allreduce(bool(cycling.any()), op=MPI.LOR)
         if changed:
-            # following, and the rounds after convergence holding those that unloaded,
-            # keeps the branch on which the weaker of two rows localises; holding them
-            # (the secant tangent) lands on one where both soften (test_pathfollow), but
             # where thousands of components turn on round-off, following lets them soften
             # backwards and Newton cycles at any step size (the reference scene at
-            # 872 kPa): a solve that failed is tried again holding them
+            # 872 kPa); holding them (the secant tangent) breaks the cycle, and the rounds
+            # after convergence let those whose drive grows load. Under opening control
+            # holding first stalls the elastic loading's first damage (DissipationPath)
             (p.hold_history if self.hold else p.follow_history)(cycling)
         return changed
 

@@ -118,10 +118,12 @@ class Strip:
         "dissipation" the secant energy each step releases) by the problem's scheme.
 
         Each step is one Newton solve ("staggered": passes until damage changes by at
-        most ``stagger_tolerance``); the first failure ends the path (no cuts here, so a
-        test sees what the method does on its own). With the implicit scheme the path
-        also records each step's release at its end and, in ``dissipated``, the
-        trapezoid of the releases at both ends (the bookkeeping of the gap test).
+        most ``stagger_tolerance``; under dissipation control the points that cycle are
+        held, as in the gap test's DissipationPath); the first failure ends the path (no
+        cuts here, so a test sees what the method does on its own). With the implicit
+        scheme the path also records each step's release at its end and, in
+        ``dissipated``, the trapezoid of the releases at both ends (the bookkeeping of
+        the gap test).
         """
         p, s = self.problem, self.solver
         out = StripPath([], [], [], [], True)
@@ -132,7 +134,7 @@ class Strip:
             if mode == "dissipation":
                 w_n = p.w.x.array.copy()
                 lam0, P_start = s.lam, s.reaction()
-                res = s.solve(t, mode)
+                res = s.solve(t, mode, hold=True)  # as DissipationPath does
                 if not res.converged:
                     out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
                     break
