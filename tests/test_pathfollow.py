@@ -403,11 +403,11 @@ class _ScriptedProblem:
         return 1.0
 
 
-def test_dissipation_steps_hold_cycling_points_and_size_by_the_solve_that_converged():
+def test_dissipation_steps_hold_cycling_points_from_their_first_solve():
     """DissipationPath: a dissipation solve holds the points that cycle from its first
-    attempt (an opening solve follows their drive first), and the next step's size
-    follows the iterations of the solve that converged, not of the attempt cut before
-    it: 3 iterations against a target of 4 grow it by 0.5^(-1/4)."""
+    attempt (an opening solve follows their drive first); a step cut on the way counts
+    every attempt's iterations, so the next one is shrunk once more (19 against a
+    target of 4: by the rule's floor, 0.5)."""
     from fenics_triad.fem.pathfollow import DissipationPath, PathSettings
 
     solver = _ScriptedSolver([(True, 3, 0.2),  # an opening step that releases 0.2
@@ -421,8 +421,8 @@ def test_dissipation_steps_hold_cycling_points_and_size_by_the_solve_that_conver
     path.accepted(second, 1e-6)
     assert solver.holds == [("opening", False), ("dissipation", True), ("dissipation", True)]
     assert second.cuts == 1 and second.size == pytest.approx(0.1)
-    assert second.result.iterations == 19 and second.converged_iterations == 3
-    assert path.sizes["dissipation"] == pytest.approx(0.1 * 0.5 ** (-1 / 4))
+    assert second.result.iterations == 19
+    assert path.sizes["dissipation"] == pytest.approx(0.05)
 
 
 @pytest.mark.parametrize("hold", [False, True])

@@ -11,19 +11,20 @@ controls:
   jumped;
 - ``grip`` for the tail, when the caller hands it over (:meth:`DissipationPath.to_grip`).
 
-Step sizes follow the iteration count of the solve that converged (target
+Step sizes follow Newton's iteration count over the step's attempts (target
 ``target_iterations``: grow by at most ``growth``, shrink by 0.5^((n - target)/4), as
-PyFEM's dissipated-energy solver does; attempts that failed at a larger size were cut
-already), ``dtau`` is capped by ``release_cap``. A dissipation step is predicted by
-extrapolating (w, lambda) from the last two, and its points that turn between loading
-and unloading twice are held at kappa_n (under the other controls only once a solve of
-the step has failed; HistoryBounds). A failed solve is cut by ``cut``; below
-``switch_release`` a dissipation step gives way to opening control (nothing releases
-there any more: an arrested crack reloads), and an opening step that releases more than
-``release_cap`` is cut and handed back. A dissipation step whose grip moves more than 4x
-the largest of its last five is refused as well: it has left the path for another
-branch (an unloaded specimen whose compressed cells damage, eq. 17 squaring their
-strains), which a smaller step does not reach.
+PyFEM's dissipated-energy solver does), ``dtau`` is capped by ``release_cap``. A step
+cut on the way is therefore shrunk once more: after a cut a cell is snapping, and a next
+step sized by the converged solve alone failed again and again on the reference scene. A
+dissipation step is predicted by extrapolating (w, lambda) from the last two, and its
+points that turn between loading and unloading twice are held at kappa_n (under the
+other controls only once a solve of the step has failed; HistoryBounds). A failed solve
+is cut by ``cut``; below ``switch_release`` a dissipation step gives way to opening
+control (nothing releases there any more: an arrested crack reloads), and an opening
+step that releases more than ``release_cap`` is cut and handed back. A dissipation step
+whose grip moves more than 4x the largest of its last five is refused as well: it has
+left the path for another branch (an unloaded specimen whose compressed cells damage,
+eq. 17 squaring their strains), which a smaller step does not reach.
 """
 
 from __future__ import annotations
@@ -73,15 +74,13 @@ class PathSettings:
 @dataclasses.dataclass
 class StepOutcome:
     """A converged step: its control, size, Newton result (iterations of every attempt,
-    failed ones included), cuts, the energy its damage released and the iterations of the
-    solve that converged (what the next step's size follows)."""
+    failed ones included), cuts and the energy its damage released."""
 
     mode: str
     size: float
     result: NewtonResult
     cuts: int
     released: float
-    converged_iterations: int = 0
 
 
 class DissipationPath:
@@ -157,8 +156,8 @@ class DissipationPath:
                 res.converged, refused = not res.reason, bool(res.reason)
             if res.converged:
                 problem.update()
-                last, res.iterations = res.iterations, spent
-                return StepOutcome(mode, size, res, cuts, released, last)
+                res.iterations = spent
+                return StepOutcome(mode, size, res, cuts, released)
             problem.w.x.array[:] = w_n
             solver.lam = lam_n
             if not hold and problem.has_history and not refused:
@@ -288,8 +287,7 @@ class DissipationPath:
                   outcome.mode, outcome.size, outcome.result.iterations, outcome.cuts,
                   outcome.released, outcome.result.history_mismatch)
         self._travel = (self._travel + [self.solver.lam])[-7:]
-        # the solve at the size taken: the failed attempts at larger sizes were cut already
-        mode, n = outcome.mode, outcome.converged_iterations
+        mode, n = outcome.mode, outcome.result.iterations
         if mode == "jump":
             self._trail.clear()
             return
