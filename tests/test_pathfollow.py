@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -389,18 +390,10 @@ class _ScriptedSolver:
         return 0.0
 
 
-class _ScriptedProblem:
-    scheme, has_history, release_form = "implicit", True, object()
-
-    def __init__(self):
-        self.w = dataclasses.make_dataclass("W", ["x"])(
-            dataclasses.make_dataclass("X", ["array"])(np.zeros(3)))
-
-    def update(self):
-        pass
-
-    def min_jacobian(self):
-        return 1.0
+def _ScriptedProblem():
+    return SimpleNamespace(scheme="implicit", has_history=True, release_form=object(),
+                           w=SimpleNamespace(x=SimpleNamespace(array=np.zeros(3))),
+                           update=lambda: None, min_jacobian=lambda: 1.0)
 
 
 def test_dissipation_steps_hold_cycling_points_from_their_first_solve():
