@@ -626,14 +626,14 @@ def test_energy_balance_through_fracture_under_dissipation_control(shared_tmp):
 
 @pytest.mark.serial
 def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
-    """Serial and mpirun -n 2 take the same steps to the same curve (1e-6) through the
-    peak and the symmetry nudge's choice of tip: the branch choices (held and following
-    history, the nudge) do not depend on the partition. Past the peak, a solve that
-    fails while thousands of history components turn on round-off may fail otherwise on
-    another partition (or on the same one: MUMPS' parallel pivoting); its cut step then
-    converges to the same state to Newton's tolerance in a different number of
-    iterations, and the step sizes that follow differ. From there the figures agree:
-    P_max to 1e-6, W and G_f to 1e-4, the number of steps to 3%."""
+    """Serial and mpirun -n 2 take the same steps to the same curve and booked work (1e-6)
+    through the peak and the symmetry nudge's choice of tip: the branch choices (held and
+    following history, the nudge) do not depend on the partition. Past the peak, a solve
+    that converges near the edge of its basin while thousands of history components turn
+    on round-off may fail on another partition (MUMPS pivots otherwise in parallel); from
+    there the two runs take different steps of the same method to separation, and their
+    W and G_f agree to the method's own error (the halved-step test's 1.5%): the tail
+    past the shared steps carries a few per cent of W, which cells break last decides it."""
     base = CLI + ["run", str(QUICK), "--quiet"] + [a for d in DISSIPATION for a in ("--set", d)]
     r = subprocess.run(base + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
                        timeout=900)
@@ -648,7 +648,7 @@ def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
                                              for k in keys):
         same += 1
     a, b = (np.array([[float(x[k]) for k in ("displacement_m", "force_N", "crack_left_m",
-                                              "crack_right_m")] for x in r[:same]])
+                                              "crack_right_m", "work_J")] for x in r[:same]])
             for r in rows)
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
     serial, parallel = (json.loads((tmp_path / d / "summary.json").read_text())
@@ -657,9 +657,11 @@ def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
     nudged = np.flatnonzero(a[:, 2] != a[:, 3])  # the tips apart: the nudge chose one
     assert nudged.size and nudged[0] < same
     assert parallel["P_max_N"] == pytest.approx(serial["P_max_N"], rel=1e-6)
+    assert parallel["stop_reason"] == serial["stop_reason"] == "separation"
+    # the booked work at the last shared step is most of W: the tail is a small part
+    assert a[-1, 4] > 0.9 * serial["W_J"]
     for key in ("W_J", "G_f_J_m2"):
-        assert parallel[key] == pytest.approx(serial[key], rel=1e-4), key
-    assert parallel["n_steps"] == pytest.approx(serial["n_steps"], rel=0.03)
+        assert parallel[key] == pytest.approx(serial[key], rel=1.5e-2), key
 
 
 @pytest.mark.parametrize("region", ["band", "crack_row"])
