@@ -10,6 +10,8 @@ import contextlib
 import os
 import signal
 import threading
+import time
+from pathlib import Path
 
 import numpy as np
 import ufl
@@ -126,14 +128,43 @@ def _options(form_options, jit_options):
     return {key[0]: form_options or {}, key[1]: {**JIT_OPTIONS, **(jit_options or {})}}
 
 
+@contextlib.contextmanager
+def _interrupt_safe_compile(jit_options):
+    """FFCx marks a compile in its cache by the module's ``.c`` file and its end by a
+    ``.c.cached`` file; a compile that fails with an error has its ``.c`` renamed to
+    ``.c.failed``. An interrupt (Ctrl-C, or SIGTERM, which the CLI turns into
+    KeyboardInterrupt) is not an error to FFCx, so its ``.c`` stayed, and every later
+    process that needed that form waited the JIT timeout for it and failed. On an
+    interrupt, the unfinished ``.c`` files written since the compile began are renamed
+    as FFCx renames a failed one."""
+    from dolfinx import jit
+
+    given = {**JIT_OPTIONS, **(jit_options or {})}.get("cache_dir")
+    cache = Path(given) if given else Path(
+        (jit.get_options if hasattr(jit, "get_options") else jit.get_parameters)()["cache_dir"])
+    begun = time.time()
+    try:
+        yield
+    except Exception:
+        raise
+    except BaseException:
+        for c in cache.glob("*.c"):
+            with contextlib.suppress(OSError):
+                if c.stat().st_mtime >= begun - 1 and not c.with_suffix(".c.cached").exists():
+                    os.replace(c, c.with_suffix(".c.failed"))
+        raise
+
+
 def form(a, form_options=None, jit_options=None):
     """fem.form with compiler and JIT options under either release's keywords."""
-    return fem.form(a, **_options(form_options, jit_options))
+    with _interrupt_safe_compile(jit_options):
+        return fem.form(a, **_options(form_options, jit_options))
 
 
 def expression(e, points, form_options=None, jit_options=None):
     """fem.Expression with the same options."""
-    return fem.Expression(e, points, **_options(form_options, jit_options))
+    with _interrupt_safe_compile(jit_options):
+        return fem.Expression(e, points, **_options(form_options, jit_options))
 
 
 class CellSplitForm:
@@ -154,14 +185,16 @@ class CellSplitForm:
                             if i.integral_type() == "cell"})
         self._other = self._other_domains(a)
         if _NEW:
-            self._compiled = fem.compile_form(msh.comm, a, form_compiler_options=fc,
-                                              jit_options=jo)
+            with _interrupt_safe_compile(jo):
+                self._compiled = fem.compile_form(msh.comm, a, form_compiler_options=fc,
+                                                  jit_options=jo)
             self._coefficients = {c: c for c in ufl.algorithms.extract_coefficients(a)}
             self._constants = {c: c for c in ufl.algorithms.analysis.extract_constants(a)}
         else:
             fc = dict(fc, scalar_type="double")
-            ufcx_form, self._module, self._code = jit.ffcx_jit(
-                msh.comm, a, form_compiler_params=fc, jit_params=jo)
+            with _interrupt_safe_compile(jo):
+                ufcx_form, self._module, self._code = jit.ffcx_jit(
+                    msh.comm, a, form_compiler_params=fc, jit_params=jo)
             self._ufcx = ufcx_form
             original = a.coefficients()
             self._coeffs = [original[ufcx_form.original_coefficient_position[i]]._cpp_object

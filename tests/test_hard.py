@@ -347,3 +347,29 @@ def test_broken_points_are_exempt_from_the_inversion_guard():
     p.kappa_trial.x.array[::7] = 0.0  # points with an intact mechanism count again
     assert p.min_jacobian() == pytest.approx(-3.0, rel=1e-12)
     st.destroy()
+
+
+@pytest.mark.serial  # FFCx compiles on rank 0 only; an interrupt there strands the rest
+def test_an_interrupted_compile_leaves_no_entry_that_stalls_the_next(tmp_path, monkeypatch):
+    """An interrupt while FFCx compiles a form (Ctrl-C; SIGTERM under the CLI) leaves no
+    unfinished entry in the JIT cache, so the next compile of that form starts at once
+    and gives the form (int x dx over the unit square = 1/2). The entry left behind made
+    every later compile wait for the JIT timeout and fail."""
+    import ffcx.codegeneration.jit as ffcx_jit
+    import ufl
+    from dolfinx import mesh as dmesh
+
+    msh = dmesh.create_unit_square(MPI.COMM_SELF, 2, 2)
+    a = ufl.SpatialCoordinate(msh)[0] * ufl.dx(domain=msh)
+    options = {"cache_dir": str(tmp_path), "timeout": 2}
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(ffcx_jit, "_compile_objects", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            compat.form(a, jit_options=options)
+    assert list(tmp_path.glob("*.c.failed"))  # the interrupt came with the entry open
+    assert not [c for c in tmp_path.glob("*.c") if not c.with_suffix(".c.cached").exists()]
+    assert fem.assemble_scalar(compat.form(a, jit_options=options)) == pytest.approx(0.5)
