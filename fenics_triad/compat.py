@@ -136,7 +136,10 @@ def _interrupt_safe_compile(jit_options):
     KeyboardInterrupt) is not an error to FFCx, so its ``.c`` stayed, and every later
     process that needed that form waited the JIT timeout for it and failed. On an
     interrupt, the unfinished ``.c`` files written since the compile began are renamed
-    as FFCx renames a failed one."""
+    as FFCx renames a failed one. FFCx does not say which of them are this process's: a
+    compile that another process began meanwhile on the same cache loses its file too
+    and fails with an error (the next run compiles it), where before every later run
+    waited and failed."""
     from dolfinx import jit
 
     given = {**JIT_OPTIONS, **(jit_options or {})}.get("cache_dir")
