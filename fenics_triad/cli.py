@@ -1,4 +1,4 @@
-"""The fenics-triad command: run, sweep, plot and point.
+"""The fenics-triad command: run, sweep, plot, point and compile.
 
 Exit status: 0 complete, 2 bad input (one line on stderr, no traceback), 3 the solver
 could not go on (everything converged so far is on disk).
@@ -26,6 +26,7 @@ log = logging.getLogger("fenics_triad")
 def _run_case(scene_path, out, overrides, a, restart=False, label="", comm=None):
     from mpi4py import MPI
 
+    from . import compat
     from .gaptest.progress import Progress
     from .gaptest.scene import load_scene
     from .gaptest.specimen import run_scene
@@ -33,6 +34,8 @@ def _run_case(scene_path, out, overrides, a, restart=False, label="", comm=None)
     comm = MPI.COMM_WORLD if comm is None else comm
     quiet = a.quiet
     scene = load_scene(scene_path, overrides)
+    for c in compat.clear_stale_jit_entries():  # else the run would wait for it, and fail
+        log.warning("%s: an unfinished compile older than the JIT timeout, marked failed", c)
     progress = Progress(comm, "none" if quiet else a.progress, a.progress_interval,
                         label=label or a.progress_label, ramp_steps=scene["loading"]["ramp_steps"]
                         if scene["loading"]["sigma_xx"] else 0)
@@ -236,6 +239,46 @@ def cmd_point(a) -> int:
     return 0
 
 
+#: the shipped scenes (a source checkout), which ``compile`` fills the cache for by default
+SHIPPED_SCENES = [Path(__file__).resolve().parents[1] / "demos" / name
+                  for name in ("gap_test.toml", "gap_test_quick.toml")]
+
+
+def cmd_compile(a) -> int:
+    from mpi4py import MPI
+
+    from . import compat
+    from .gaptest.scene import load_scene
+    from .gaptest.specimen import check_inputs, compile_scene
+
+    comm = MPI.COMM_WORLD
+    scenes = [Path(s) for s in a.scenes] or [s for s in SHIPPED_SCENES if s.is_file()]
+    if not scenes:
+        raise InputError("scene", "no shipped scene here (not a source checkout): name the "
+                         "scene files to compile")
+    # both kinds of case of each scene: without and with a side load (its forms)
+    cases = []
+    for path in scenes:
+        base = load_scene(path, a.set or [])
+        side = base["loading"]["sigma_xx"] or 1.0e3
+        for sigma in (0.0, side):
+            cases.append((path, sigma, load_scene(path, [*(a.set or []),
+                                                          f"loading.sigma_xx={sigma!r}"])))
+            check_inputs(cases[-1][2])
+    stale = compat.clear_stale_jit_entries(a.stale_after) if comm.rank == 0 else []
+    say = (lambda *x: None) if a.quiet or comm.rank else \
+        (lambda msg: print(msg, file=sys.stderr, flush=True))
+    for c in stale:
+        say(f"{c}: an unfinished compile, marked failed (compiled afresh)")
+    comm.barrier()  # no rank compiles before the stale entries are cleared
+    for path, sigma, scene in cases:
+        seconds = compile_scene(scene, comm)
+        say(f"{path} (sigma_xx {'= 0' if not sigma else '!= 0'}): {seconds:.1f} s")
+    if comm.rank == 0 and not a.quiet:
+        print(f"JIT cache: {compat.jit_cache_dir()}", flush=True)
+    return 0
+
+
 EXIT_STATUS = """exit status:
   0  the run (or every case of a sweep) is complete
   2  bad input: one line on stderr naming the key and the file; nothing in --out touched
@@ -303,6 +346,18 @@ def _parser():
     pl.add_argument("--experiment", default=None, metavar="CSV",
                     help="measured curve CSV, as for sweep")
     pl.set_defaults(func=cmd_plot)
+    c = command("compile", "compile scenes' forms into the JIT cache, so that their runs "
+                "start at once")
+    c.add_argument("scenes", nargs="*", metavar="SCENE",
+                   help="scene files (TOML; default: the shipped demos/gap_test.toml and "
+                   "demos/gap_test_quick.toml)")
+    c.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scene key, as for run (repeatable)")
+    c.add_argument("--stale-after", type=float, default=None, metavar="S",
+                   help="first mark as failed the cache's unfinished compiles older than S "
+                   "seconds, left by a killed process (default: the JIT timeout, 600)")
+    c.add_argument("--quiet", action="store_true", help="print nothing")
+    c.set_defaults(func=cmd_compile)
     m = command("point", "material-point demo: uniaxial load-unload paths")
     m.add_argument("--out", default="results/point", metavar="DIR",
                    help="output directory (default results/point)")

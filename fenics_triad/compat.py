@@ -22,9 +22,11 @@ __all__ = [
     "cell_dofs",
     "cell_size",
     "CellSplitForm",
+    "clear_stale_jit_entries",
     "eval_expression",
     "expression",
     "form",
+    "jit_cache_dir",
     "mixed_space",
     "model_to_mesh",
     "petsc_vec",
@@ -128,6 +130,35 @@ def _options(form_options, jit_options):
     return {key[0]: form_options or {}, key[1]: {**JIT_OPTIONS, **(jit_options or {})}}
 
 
+def jit_cache_dir(jit_options=None) -> Path:
+    """The directory FFCx's JIT keeps compiled forms in (``FENICS_TRIAD_JIT_CACHE``, else
+    dolfinx's default, ~/.cache/fenics)."""
+    from dolfinx import jit
+
+    given = {**JIT_OPTIONS, **(jit_options or {})}.get("cache_dir")
+    return Path(given) if given else Path(
+        (jit.get_options if hasattr(jit, "get_options") else jit.get_parameters)()["cache_dir"])
+
+
+def clear_stale_jit_entries(max_age: float | None = None, jit_options=None) -> list[Path]:
+    """Mark as failed the unfinished compiles in the JIT cache older than ``max_age``
+    seconds (default: the JIT timeout); the ``.c`` files renamed ``.c.failed``.
+
+    A process killed outright (kill -9, a node lost) while compiling leaves its ``.c``
+    without the ``.c.cached`` that says it is done, and every later process that needs
+    that form waits the JIT timeout for it and fails. A compile older than the timeout
+    has nobody left waiting for it: whoever did has failed already. FFCx compiles a
+    renamed entry afresh."""
+    age = JIT_OPTIONS["timeout"] if max_age is None else max_age
+    cache, now, cleared = jit_cache_dir(jit_options), time.time(), []
+    for c in sorted(cache.glob("*.c")) if cache.is_dir() else ():
+        with contextlib.suppress(OSError):  # another process finished or cleared it
+            if not c.with_suffix(".c.cached").exists() and now - c.stat().st_mtime >= age:
+                os.replace(c, c.with_suffix(".c.failed"))
+                cleared.append(c)
+    return cleared
+
+
 @contextlib.contextmanager
 def _interrupt_safe_compile(jit_options):
     """FFCx marks a compile in its cache by the module's ``.c`` file and its end by a
@@ -140,11 +171,7 @@ def _interrupt_safe_compile(jit_options):
     compile that another process began meanwhile on the same cache loses its file too
     and fails with an error (the next run compiles it), where before every later run
     waited and failed."""
-    from dolfinx import jit
-
-    given = {**JIT_OPTIONS, **(jit_options or {})}.get("cache_dir")
-    cache = Path(given) if given else Path(
-        (jit.get_options if hasattr(jit, "get_options") else jit.get_parameters)()["cache_dir"])
+    cache = jit_cache_dir(jit_options)
     begun = time.time()
     try:
         yield

@@ -430,3 +430,32 @@ def test_restart_reproduces_the_uninterrupted_curve(tmp_path):
     np.savez(ck, **data)
     r = subprocess.run(base + ["--restart", str(tmp_path / "a")], capture_output=True, text=True)
     assert r.returncode == 2 and "partition" in r.stderr and len(r.stderr.splitlines()) == 1
+
+
+@pytest.mark.serial
+def test_compile_fills_the_cache_so_that_runs_compile_nothing(tmp_path):
+    """``fenics-triad compile SCENE``, twice at once on one empty cache (two processes
+    filling it stay safe: both finish, each form compiled once), leaves every form a run
+    of the scene needs in the cache: runs without and with a side load, and one on two
+    ranks, add no entry to it."""
+    cache = tmp_path / "cache"
+    env = dict(MPI_ENV, FENICS_TRIAD_JIT_CACHE=str(cache))
+    compiles = [subprocess.Popen(CLI + ["compile", str(QUICK)], env=env, text=True,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in compiles]
+    assert [p.returncode for p in compiles] == [0, 0], [o[1][-2000:] for o in outs]
+    assert all("sigma_xx != 0" in err and str(cache) in out for out, err in outs)
+    entries = sorted(cache.glob("*.c.cached"))
+    assert entries and not list(cache.glob("*.c.failed"))
+    assert len(list(cache.glob("*.c"))) == len(entries)  # every compile finished
+    for k, extra in enumerate([[], ["--set", "loading.sigma_xx=872e3"]]):
+        r = subprocess.run(CLI + ["run", str(QUICK), "--out", str(tmp_path / str(k)), "--quiet",
+                                  "--set", "solver.max_steps=2", *extra], env=env,
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 3 and "max_steps" in r.stderr, r.stderr[-2000:]
+    r = subprocess.run(MPIRUN + CLI + ["run", str(QUICK), "--out", str(tmp_path / "p"),
+                                       "--quiet", "--set", "solver.max_steps=2"], env=env,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 3 and "max_steps" in r.stderr, r.stderr[-2000:]
+    assert sorted(cache.glob("*.c.cached")) == entries

@@ -373,3 +373,39 @@ def test_an_interrupted_compile_leaves_no_entry_that_stalls_the_next(tmp_path, m
     assert list(tmp_path.glob("*.c.failed"))  # the interrupt came with the entry open
     assert not [c for c in tmp_path.glob("*.c") if not c.with_suffix(".c.cached").exists()]
     assert fem.assemble_scalar(compat.form(a, jit_options=options)) == pytest.approx(0.5)
+
+
+@pytest.mark.serial
+def test_a_killed_compile_older_than_the_timeout_is_cleared_and_compiled_afresh(tmp_path):
+    """A process killed outright while compiling (kill -9) leaves an unfinished entry that
+    no interrupt handler can clear. Once it is older than the JIT timeout nobody can be
+    waiting for it: it is marked failed, and the form compiles afresh and assembles
+    (int x dx = 1/2). A finished entry and an unfinished one younger than the timeout
+    (a compile under way in another process) are left alone."""
+    import time
+
+    import ufl
+    from dolfinx import mesh as dmesh
+
+    msh = dmesh.create_unit_square(MPI.COMM_SELF, 2, 2)
+    a = ufl.SpatialCoordinate(msh)[0] * ufl.dx(domain=msh)
+    options = {"cache_dir": str(tmp_path), "timeout": 2}
+    compat.form(a, jit_options=options)
+    (done,) = [c for c in tmp_path.glob("*.c")]
+    # the same form's entry as a killed process leaves it: its .c without .c.cached
+    for f in tmp_path.glob(done.stem + "*"):
+        if f != done:
+            f.unlink()
+    young = tmp_path / "libffcx_forms_under_way.c"
+    young.write_text("")
+    old = time.time() - 700
+    os.utime(done, (old, old))
+    finished = tmp_path / "libffcx_forms_finished.c"
+    finished.write_text("")
+    finished.with_suffix(".c.cached").write_text("")
+    os.utime(finished, (old, old))
+    cleared = compat.clear_stale_jit_entries(600, jit_options=options)
+    assert cleared == [done]
+    assert done.with_suffix(".c.failed").exists() and young.exists() and finished.exists()
+    assert fem.assemble_scalar(compat.form(a, jit_options=options)) == pytest.approx(0.5)
+    assert done.with_suffix(".c.cached").exists()

@@ -45,7 +45,7 @@ from .output import (
 )
 from .record import EnergyBook, RunState
 
-__all__ = ["GapTest", "GapTestRun", "run_scene"]
+__all__ = ["GapTest", "GapTestRun", "compile_scene", "run_scene"]
 
 log = logging.getLogger(__name__)
 
@@ -289,6 +289,19 @@ def _band_cells(msh, band_height):
 #: energies are NaN by design where the model has no potential).
 RESULT_FIGURES = ("P_max_N", "G_f_J_m2", "W_J", "G_f_path_J_m2", "W_path_J", "W_to_P_max_J",
                   "grip_travel_max_m", "external_work_J")
+
+
+def compile_scene(scene: dict, comm=MPI.COMM_WORLD, triads=None) -> float:
+    """Compile every form and Expression a run of this scene compiles, so that FFCx's
+    cache holds them for the runs that follow; the seconds it took (the cache's or the
+    compiler's). sigma_xx = 0 and sigma_xx != 0 compile different forms (the side load's),
+    its value none: one scene of each kind fills the cache for every case of a sweep."""
+    t0 = time.perf_counter()
+    gap_test = GapTest(scene, comm, triads=triads)
+    g = scene["geometry"]
+    _Regions(gap_test.mesh, scene["mesh"], g["thickness"], g["notch_length"] / 2)
+    gap_test.solver.destroy()
+    return time.perf_counter() - t0
 
 
 def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
