@@ -418,6 +418,41 @@ def test_dissipation_steps_hold_cycling_points_from_their_first_solve():
     assert path.sizes["dissipation"] == pytest.approx(0.05)
 
 
+@pytest.mark.parametrize("snaps", [True, False])
+def test_a_step_cut_max_cuts_times_ends_in_the_jump_once(snaps, monkeypatch):
+    """DissipationPath: a dissipation step that fails max_cuts times ends in the unstable
+    jump (fixed-point passes at the grip's place) with every attempt's iterations; where
+    nothing snaps there (the jump gives nothing) the step goes on being cut, and the jump
+    is not tried again."""
+    from fenics_triad.fem.pathfollow import DissipationPath, PathSettings, StepOutcome
+    from fenics_triad.fem.solver import NewtonResult
+
+    failures = [(False, 16, None)] * 2
+    solver = _ScriptedSolver([(True, 3, 0.2)] + failures
+                             + ([] if snaps else [(False, 16, None), (True, 5, None)]))
+    settings = PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0, switch_release=1e-3,
+                            max_cuts=2)
+    path = DissipationPath(solver, settings)
+    jumps = []
+
+    def jump(w_n, lam_n, spent, cuts):
+        jumps.append((spent, cuts))
+        return StepOutcome("jump", 0.0, NewtonResult(True, spent, 0.0), cuts, 0.05) \
+            if snaps else None
+
+    monkeypatch.setattr(path, "_jump", jump)
+    path.accepted(path.step(), 1e-5)
+    assert path.mode == "dissipation"
+    out = path.step()
+    assert jumps == [(32, 2)] and not solver.script
+    if snaps:
+        assert out.mode == "jump" and out.released == 0.05
+        assert path.mode == "dissipation" and path.sizes["dissipation"] == 1e-3
+    else:
+        assert out.mode == "dissipation" and out.cuts == 3 and out.result.iterations == 53
+        assert out.size == pytest.approx(0.2 / 8)
+
+
 @pytest.mark.parametrize("hold", [False, True])
 def test_points_that_cycle_follow_their_drive_or_are_held(hold):
     """HistoryBounds: a component that turns between loading and unloading twice follows

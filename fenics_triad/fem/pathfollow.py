@@ -25,6 +25,10 @@ step that releases more than ``release_cap`` is cut and handed back. A dissipati
 whose grip moves more than 4x the largest of its last five is refused as well: it has
 left the path for another branch (an unloaded specimen whose compressed cells damage,
 eq. 17 squaring their strains), which a smaller step does not reach.
+
+Where no control finds the next state, the step ends in an unstable jump at the grip's
+place (:meth:`DissipationPath._jump`, counted and its release booked as dissipated): once
+it has been cut ``max_cuts`` times, or when both controls are below their floors.
 """
 
 from __future__ import annotations
@@ -62,6 +66,8 @@ class PathSettings:
     #: a dissipation step whose grip moves more than this times the largest of its last
     #: five has left the path
     grip_jump: float = 4.0
+    #: cuts of one step after which it ends in an unstable jump (if something snaps)
+    max_cuts: int = 12
 
     def __post_init__(self):
         if not (0 < self.min_step <= self.initial_step <= self.max_step):
@@ -137,6 +143,7 @@ class DissipationPath:
         problem, solver, st = self.problem, self.solver, self.settings
         w_n, lam_n, c_n = problem.w.x.array.copy(), solver.lam, solver.opening()
         cuts, spent, perturbed, handovers, held = 0, 0, False, 0, False
+        jump_tried = False
         while True:
             mode, size = self.mode, self.sizes[self.mode]
             if mode == "dissipation":
@@ -180,19 +187,30 @@ class DissipationPath:
             cuts += 1
             self.sizes[mode] = size * st.cut
             log.debug("%s step %.3g cut (%s)", mode, size, res.reason)
+            if cuts >= st.max_cuts and not jump_tried:
+                # a snap that traced steps resolve takes a few cuts to reach; one that
+                # none resolves would take every size and both controls down to their
+                # floors before the jump
+                jump_tried = True
+                out = self._jump(w_n, lam_n, spent, cuts)
+                if out is not None:
+                    return self._after_jump(out)
             handover = self._handover(mode, res.reason)
             if handover is None:
                 continue
             handovers += 1
             if handover == "stop" or handovers > 3:
-                out = self._jump(w_n, lam_n, spent, cuts)
+                out = None if jump_tried else self._jump(w_n, lam_n, spent, cuts)
                 if out is None:
                     raise SolverStopped(f"{mode} step below its smallest size ({res.reason};"
                                         f" {handovers} changes of control in the step)")
-                self.mode = "dissipation" if self.solver.c is not None else "grip"
-                self.sizes["dissipation"] = st.switch_release
-                return out
+                return self._after_jump(out)
             self.mode = handover
+
+    def _after_jump(self, out: StepOutcome) -> StepOutcome:
+        self.mode = "dissipation" if self.solver.c is not None else "grip"
+        self.sizes["dissipation"] = self.settings.switch_release
+        return out
 
     def _jump(self, w_n, lam_n, spent, cuts, passes: int = 60,
               tolerance: float = 1e-3) -> StepOutcome | None:
