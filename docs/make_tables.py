@@ -10,6 +10,7 @@ a table cannot drift from its files. Result files:
 - ``results/reference/sigma_xx_<Pa>/summary.json``: ``fenics-triad sweep
   demos/gap_test.toml --sigma-xx 0,384e3,872e3`` under dissipation control;
 - ``results/curve_cost_quick.json``: ``benchmarks/curve_cost.py --quick --compare``;
+- ``results/path_spread_quick.json``: ``benchmarks/path_spread.py --quick``;
 - ``results/band_cohesive_law.jsonl``: ``benchmarks/band_cohesive_law.py --band-start peak``;
 - ``results/iteration_cost.json``, ``results/jit_cost.json``: those benchmarks.
 """
@@ -154,6 +155,20 @@ def iteration_cost_table(path: Path) -> str:
             f"{d['iterations']} iterations each. {caption([d.get('run')])}\n")
 
 
+def path_spread_table(path: Path) -> str:
+    """One scene and one set of settings under dissipation control at nearby sigma_xx."""
+    d = json.loads(path.read_text())
+    lines = ["| sigma_xx [kPa] | complete | steps | Newton its | P_max [N] | G_f [J/m^2] |",
+             "|---:|---|---:|---:|---:|---:|"]
+    for c in d["cases"]:
+        lines.append(f"| {c['sigma_xx_Pa'] / 1e3:g} | {'yes' if c['completed'] else 'no'} "
+                     f"| {c['n_steps']} | {c['n_newton']} | {c['P_max_N']:.2f} "
+                     f"| {c['G_f_J_m2']:.0f} |")
+    return ("\n".join(lines) + f"\n\n`{Path(d['scene']).name}`, dissipation control; "
+            f"Newton iterations from {d['n_newton_min']} to {d['n_newton_max']} "
+            f"({d['n_newton_ratio']:.2f}x). {caption([d.get('run')])}\n")
+
+
 def jit_cost_table(path: Path) -> str:
     """Cold JIT per effect set."""
     d = json.loads(path.read_text())
@@ -169,6 +184,7 @@ def jit_cost_table(path: Path) -> str:
 TABLES = {
     "reference_sweep.md": (reference_table, RESULTS / "reference"),
     "curve_cost_quick.md": (curve_cost_table, RESULTS / "curve_cost_quick.json"),
+    "path_spread_quick.md": (path_spread_table, RESULTS / "path_spread_quick.json"),
     "band_cohesive_law.md": (band_table, RESULTS / "band_cohesive_law.jsonl"),
     "iteration_cost.md": (iteration_cost_table, RESULTS / "iteration_cost.json"),
     "jit_cost.md": (jit_cost_table, RESULTS / "jit_cost.json"),

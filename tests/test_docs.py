@@ -74,3 +74,10 @@ def test_generated_tables_hold_their_files_figures_and_name_the_machine(tmp_path
     error = 100 * (cost["G_f_J_m2"] / cost["G_f_J_m2_halved"] - 1)
     assert float(rows[0][8].rstrip("%")) == pytest.approx(error, abs=0.005)
     assert len(rows) == 2 + len(cost.get("schemes", {}))
+
+    # the path spread: one row per case, its iterations, the ratio recomputed
+    spread = json.loads((DOCS / "results" / "path_spread_quick.json").read_text())
+    rows = _rows(written["path_spread_quick.md"])
+    its = [c["n_newton"] for c in spread["cases"]]
+    assert [int(r[3]) for r in rows] == its and len(its) >= 3
+    assert f"({max(its) / min(its):.2f}x)" in written["path_spread_quick.md"]
