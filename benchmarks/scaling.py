@@ -1,6 +1,6 @@
-"""Cost per Newton iteration of the full model from about 10k to 200k+ dofs.
+"""Cost per Newton iteration of the full model from about 5k to 300k dofs.
 
-    python benchmarks/scaling.py [--sizes 1e-3,6e-4,4e-4,2.8e-4,2e-4] [--iterations N]
+    python benchmarks/scaling.py [--sizes 2e-3,1e-3,6e-4,4e-4,2.8e-4,2e-4] [--iterations N]
     mpirun -n 2 python benchmarks/scaling.py --sizes 4e-4     # 1 vs 2 ranks at >= 50k dofs
 
 The reference specimen meshed uniformly at each element size h (band and far field).
@@ -31,7 +31,7 @@ def main(argv=None):
     from iteration_cost import time_iterations
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="1e-3,6e-4,4e-4,2.8e-4,2e-4")
+    ap.add_argument("--sizes", default="2e-3,1e-3,6e-4,4e-4,2.8e-4,2e-4")
     ap.add_argument("--iterations", type=int, default=3)
     ap.add_argument("--scene", default=str(ROOT / "demos" / "gap_test.toml"))
     a = ap.parse_args(argv)
@@ -39,7 +39,8 @@ def main(argv=None):
     rows = []
     for h in (float(v) for v in a.sizes.split(",")):
         t0 = time.perf_counter()
-        gap_test = GapTest(load_scene(a.scene, [f"mesh.far_size={h}", f"mesh.band_size={h}"]), comm)
+        gap_test = GapTest(load_scene(a.scene, [f"mesh.far_size={h}", f"mesh.band_size={h}",
+                                          f"mesh.band_cell_length={h}", "mesh.notch_size=0"]), comm)
         setup = time.perf_counter() - t0
         p = gap_test.problem
         ph = time_iterations(p.w, p.residual, p.jacobian, a.iterations, phases=True)

@@ -5,10 +5,10 @@
 
 Runs ``fenics-triad sweep`` on the scene (default: the quick scene) once per layout:
 ``jobsN`` (serial processes, N side by side), ``mpiN`` (under mpirun -n N, each case on
-all N ranks) and ``mpiNsplit`` (under mpirun -n N, one case per rank,
-``--ranks-per-case 1``). Prints one JSON object as its last stdout line: each sweep's
-wall time and Newton iterations, and whether every case's curve equals that of the
-first layout's (displacement and force to 1e-6).
+all N ranks, ``--ranks-per-case N``) and ``mpiNsplit`` (under mpirun -n N with the
+default split, one case per rank). Prints one JSON object as its last stdout line: each sweep's
+wall time and Newton iterations, and the largest difference of its curves from the
+first layout's (displacement and force, relative to each one's largest value).
 """
 
 from __future__ import annotations
@@ -32,16 +32,17 @@ def _curve(path: Path):
         return [(float(r["displacement_m"]), float(r["force_N"])) for r in csv.DictReader(fh)]
 
 
-def _same(a, b) -> bool:
-    if a.keys() != b.keys():
-        return False
+def _difference(a, b) -> float:
+    """Largest difference between two sweeps' curves, relative to each column's largest
+    value (inf where their cases or rows differ)."""
+    if a.keys() != b.keys() or any(len(a[k]) != len(b[k]) for k in a):
+        return float("inf")
+    worst = 0.0
     for k in a:
-        if len(a[k]) != len(b[k]):
-            return False
-        scale = max(max(abs(v) for row in a[k] for v in row), 1e-30)
-        if any(abs(x - y) > 1e-6 * scale for ra, rb in zip(a[k], b[k]) for x, y in zip(ra, rb)):
-            return False
-    return True
+        for j in range(2):
+            scale = max(max(abs(row[j]) for row in b[k]), 1e-30)
+            worst = max(worst, max(abs(ra[j] - rb[j]) for ra, rb in zip(a[k], b[k])) / scale)
+    return worst
 
 
 def _command(layout: str) -> tuple[list[str], list[str]]:
@@ -50,7 +51,7 @@ def _command(layout: str) -> tuple[list[str], list[str]]:
         return [], ["--jobs", layout[4:]]
     n = layout[3:].removesuffix("split")
     mpirun = [shutil.which("mpirun") or "mpirun", "-n", n, "--oversubscribe"]
-    return mpirun, ["--ranks-per-case", "1"] if layout.endswith("split") else []
+    return mpirun, [] if layout.endswith("split") else ["--ranks-per-case", n]
 
 
 def main(argv=None):
@@ -77,9 +78,9 @@ def main(argv=None):
             first = first or curves
             cases = [json.loads(f.read_text()) for f in sorted(out.glob("*/summary.json"))]
             result["sweeps"][layout] = dict(
-                exit=r.returncode, wall_s=wall, same_curves=_same(curves, first),
+                exit=r.returncode, wall_s=wall, curve_difference=_difference(curves, first),
                 n_newton=sum(c["n_newton"] for c in cases),
-                case_wall_s=[c["wall_s"] for c in cases])
+                case_wall_s=[c["wall_s"] for c in cases], runs=[c["run"] for c in cases])
             print(f"# {layout}: {wall:.1f} s", flush=True)
     print(json.dumps(result))
 

@@ -12,7 +12,9 @@ a table cannot drift from its files. Result files:
 - ``results/curve_cost_quick.json``: ``benchmarks/curve_cost.py --quick --compare``;
 - ``results/path_spread_quick.json``: ``benchmarks/path_spread.py --quick``;
 - ``results/band_cohesive_law.jsonl``: ``benchmarks/band_cohesive_law.py --band-start peak``;
-- ``results/iteration_cost.json``, ``results/jit_cost.json``: those benchmarks.
+- ``results/iteration_cost.json``, ``results/jit_cost.json``: those benchmarks;
+- ``results/scaling/ranks_<N>.json``: ``mpirun -n N python benchmarks/scaling.py``;
+- ``results/sweep_cost_quick.json``: ``benchmarks/sweep_cost.py``.
 """
 
 from __future__ import annotations
@@ -181,6 +183,53 @@ def jit_cost_table(path: Path) -> str:
             f"{caption([d.get('run')])}\n")
 
 
+def scaling_table(directory: Path) -> str:
+    """Seconds per Newton iteration against dofs on 1, 2, ... ranks, and the speed-up."""
+    runs = sorted((json.loads(p.read_text()) for p in directory.glob("ranks_*.json")),
+                  key=lambda d: d["ranks"])
+    if not runs or runs[0]["ranks"] != 1:
+        raise ValueError(f"{directory}: no 1-rank run (ranks_1.json)")
+    ranks = [d["ranks"] for d in runs]
+    head = "| h [mm] | dofs | " + " | ".join(
+        f"{n} rank{'s' if n > 1 else ''} [s/it]" for n in ranks) + " | " + " | ".join(
+        f"speed-up on {n}" for n in ranks[1:]) + " |"
+    lines = [head, "|" + "---:|" * (2 + 2 * len(ranks) - 1)]
+    for i, row in enumerate(runs[0]["sizes"]):
+        t = [d["sizes"][i]["seconds_per_iteration"] for d in runs]
+        if any(d["sizes"][i]["h_m"] != row["h_m"] for d in runs):
+            raise ValueError(f"{directory}: the runs' mesh sizes differ")
+        lines.append(f"| {1e3 * row['h_m']:g} | {row['n_dofs']} | "
+                     + " | ".join(f"{v:.3f}" for v in t) + " | "
+                     + " | ".join(f"{t[0] / v:.2f}x" for v in t[1:]) + " |")
+    growth = ", ".join(f"{d['growth_exponent']:.2f} on {d['ranks']}" for d in runs)
+    return ("\n".join(lines) + f"\n\nThe reference specimen meshed uniformly at h; an "
+            f"iteration is one assembly, MUMPS factorisation and solve. Growth exponent p of "
+            f"t ~ dofs^p: {growth}. {caption([d.get('run') for d in runs])}\n")
+
+
+def sweep_cost_table(path: Path) -> str:
+    """One sweep's wall time in each layout of processes and ranks."""
+    d = json.loads(path.read_text())
+    names = {"jobs": "{n} serial process{es} (`--jobs {n}`)",
+             "mpi": "`mpirun -n {n}`, each case on all ranks (`--ranks-per-case {n}`)",
+             "split": "`mpirun -n {n}`, one case per rank (the default)"}
+    lines = ["| layout | sweep wall [s] | case walls [s] | Newton its "
+             "| curves' largest difference from the first layout's |",
+             "|---|---:|---|---:|---|"]
+    runs = []
+    for layout, r in d["sweeps"].items():
+        kind = "jobs" if layout.startswith("jobs") else (
+            "split" if layout.endswith("split") else "mpi")
+        n = int(layout.removeprefix("jobs").removeprefix("mpi").removesuffix("split"))
+        name = names[kind].format(n=n, es="" if n == 1 else "es")
+        walls = " / ".join(f"{w:.1f}" for w in r["case_wall_s"])
+        lines.append(f"| {name} | {r['wall_s']:.1f} | {walls} | {r['n_newton']} "
+                     f"| {r['curve_difference']:.1e} |")
+        runs += r["runs"]
+    return ("\n".join(lines) + f"\n\n`{Path(d['scene']).name}`, sigma_xx = "
+            f"{d['sigma_xx']} Pa. {caption(runs)}\n")
+
+
 TABLES = {
     "reference_sweep.md": (reference_table, RESULTS / "reference"),
     "curve_cost_quick.md": (curve_cost_table, RESULTS / "curve_cost_quick.json"),
@@ -188,6 +237,8 @@ TABLES = {
     "band_cohesive_law.md": (band_table, RESULTS / "band_cohesive_law.jsonl"),
     "iteration_cost.md": (iteration_cost_table, RESULTS / "iteration_cost.json"),
     "jit_cost.md": (jit_cost_table, RESULTS / "jit_cost.json"),
+    "scaling.md": (scaling_table, RESULTS / "scaling"),
+    "sweep_cost_quick.md": (sweep_cost_table, RESULTS / "sweep_cost_quick.json"),
 }
 
 

@@ -127,20 +127,73 @@ def cmd_sweep(a) -> int:
     return 0
 
 
+def _case_groups(world, n_cases: int, per_case: int):
+    """This rank's group of ranks for a sweep: (its communicator, the number of groups).
+
+    ``per_case`` R > 0 gives groups of R ranks; 0 gives one group per case, up to one per
+    rank, as even as the ranks allow. A case never runs R times faster on R times the
+    ranks (docs/clusters has the measurement), so cases side by side finish sooner than
+    the same cases one after another on all ranks."""
+    groups = world.size // per_case if per_case else min(world.size, n_cases)
+    group = world.rank // per_case if per_case else world.rank * groups // world.size
+    comm = world if groups == 1 else world.Split(group, world.rank)
+    return comm, groups
+
+
+class _CaseQueue:
+    """The cases of a sweep handed out one at a time to groups of ranks: a counter on
+    world rank 0 that each group's first rank advances (MPI one-sided, so rank 0 need
+    not stop its own case to answer). A group that finishes a short case takes the next
+    one, as a pool of processes would."""
+
+    def __init__(self, world, comm, n_cases: int):
+        from mpi4py import MPI
+
+        import numpy as np
+
+        self._np, self._mpi = np, MPI
+        self._comm, self._n = comm, n_cases
+        self._win = MPI.Win.Allocate(8 if world.rank == 0 else 0, 8, comm=world)
+        if world.rank == 0:
+            self._win.Lock(0, MPI.LOCK_EXCLUSIVE)
+            self._win.Put(np.zeros(1, np.int64), 0)
+            self._win.Unlock(0)
+        world.Barrier()
+
+    def next(self) -> int | None:
+        """The next case's index for this group (the same on its ranks), None when all
+        are taken."""
+        k = None
+        if self._comm.rank == 0:
+            got = self._np.zeros(1, self._np.int64)
+            self._win.Lock(0, self._mpi.LOCK_SHARED)
+            self._win.Fetch_and_op(self._np.ones(1, self._np.int64), got, 0,
+                                   op=self._mpi.SUM)
+            self._win.Unlock(0)
+            k = int(got[0])
+        k = self._comm.bcast(k, root=0)
+        return k if k < self._n else None
+
+    def free(self):
+        """Collective on the world communicator."""
+        self._win.Free()
+
+
 def _sweep_under_mpi(a, values, out: Path, t0: float):
-    """The cases in this process, on all ranks or, with ``--ranks-per-case R``, on groups
-    of R ranks side by side (the communicator split; group g runs cases g, g + G, ...).
-    Returns (summaries in the cases' order, reasons the sweep is not complete) on every
-    rank."""
+    """The cases in this process: on all ranks one after another, or on groups of ranks
+    side by side (``--ranks-per-case``; by default one group per case, up to one per
+    rank), each group taking the next case when it is free. Returns (summaries in the
+    cases' order, reasons the sweep is not complete) on every rank."""
     from mpi4py import MPI
 
     world = MPI.COMM_WORLD
-    per_case = a.ranks_per_case or world.size
-    groups = world.size // per_case
-    comm = world if groups == 1 else world.Split(world.rank // per_case, world.rank)
-    group = world.rank // per_case
-    mine = {}
-    for k in range(group, len(values), groups):
+    comm, groups = _case_groups(world, len(values), a.ranks_per_case)
+    queue = _CaseQueue(world, comm, len(values)) if groups > 1 else None
+    if queue and world.rank == 0 and not a.quiet:
+        print(f"sweep: {len(values)} cases on {groups} groups of ranks side by side",
+              file=sys.stderr, flush=True)
+    mine, k = {}, (queue.next() if queue else 0)
+    while k is not None and k < len(values):
         v = values[k]
         if k and groups == 1 and not a.quiet and world.rank == 0:
             left = (time.perf_counter() - t0) / k * (len(values) - k)
@@ -152,11 +205,15 @@ def _sweep_under_mpi(a, values, out: Path, t0: float):
         mine[k] = s
         if s["stop_reason"] == "interrupted":  # a signal stops the sweep, not the case
             break
+        k = queue.next() if queue else k + 1
+    lead = comm.rank == 0
+    if queue:
+        queue.free()
     if comm is not world:
         comm.Free()
     # every group's summaries, in the cases' order (each group's ranks hold the same)
     found = {}
-    for part in world.allgather(mine if world.rank % per_case == 0 else {}):
+    for part in world.allgather(mine if lead else {}):
         found.update(part)
     rows, stopped = [found[k] for k in sorted(found)], []
     for k in sorted(found):
@@ -334,8 +391,9 @@ def _parser():
                    help="cases run side by side, each a serial process (default: one per "
                    "core, at most one per case; under mpirun 1, each case on all ranks)")
     s.add_argument("--ranks-per-case", type=int, default=0, metavar="R",
-                   help="under mpirun: run the cases side by side on groups of R ranks "
-                   "(a divisor of the ranks; default: each case on all ranks)")
+                   help="under mpirun: run the cases side by side on groups of R ranks, "
+                   "a divisor of the ranks (default: one group per case, up to one per "
+                   "rank; R = the ranks runs each case on all of them)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG/PDF plots")
     s.add_argument("--experiment", default=None, metavar="CSV",
                    help="measured curve CSV (displacement_m, force_N[, force_min_N, "

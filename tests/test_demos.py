@@ -60,25 +60,28 @@ def test_sweep_leaves_plots_beside_the_results(tmp_path):
 
 @pytest.mark.serial
 def test_a_sweep_under_mpirun_splits_the_ranks_among_its_cases(tmp_path):
-    """mpirun -n 2 sweep --ranks-per-case 1: the two cases run side by side, each on one
-    rank (its summary's run.ranks), and give the figures of the same cases run as serial
-    processes."""
+    """mpirun -n 2 sweep of three cases: by default each rank runs a case of its own and
+    the first one free takes the third (every summary's run.ranks is 1), with the figures
+    of the same cases run as serial processes."""
+    cases = ("sigma_xx_0", "sigma_xx_384000", "sigma_xx_872000")
     cli = [sys.executable, "-m", "fenics_triad.cli", "sweep", str(ROOT / "demos" /
-           "gap_test_quick.toml"), "--sigma-xx", "0,384e3", "--quiet", "--no-plots"]
+           "gap_test_quick.toml"), "--sigma-xx", "0,384e3,872e3", "--progress", "none",
+           "--no-plots"]
     mpirun = [shutil.which("mpirun") or "mpirun", "-n", "2", "--oversubscribe"]
-    r = subprocess.run(mpirun + cli + ["--out", str(tmp_path / "split"), "--ranks-per-case",
-                       "1"], env=ENV, capture_output=True, text=True, timeout=900)
+    r = subprocess.run(mpirun + cli + ["--out", str(tmp_path / "split")], env=ENV,
+                       capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
+    assert "3 cases on 2 groups of ranks" in r.stderr
     r = subprocess.run(cli + ["--out", str(tmp_path / "serial"), "--jobs", "2"], env=ENV,
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
-    for case in ("sigma_xx_0", "sigma_xx_384000"):
+    for case in cases:
         split, serial = (json.loads((tmp_path / d / case / "summary.json").read_text())
                          for d in ("split", "serial"))
         assert split["run"]["ranks"] == 1 and split["completed"]
         for key in ("P_max_N", "G_f_J_m2", "n_steps"):
             assert split[key] == pytest.approx(serial[key], rel=1e-9), (case, key)
-    assert len((tmp_path / "split" / "sweep.csv").read_text().splitlines()) == 3
+    assert len((tmp_path / "split" / "sweep.csv").read_text().splitlines()) == 4
 
 
 @pytest.mark.serial

@@ -81,3 +81,24 @@ def test_generated_tables_hold_their_files_figures_and_name_the_machine(tmp_path
     its = [c["n_newton"] for c in spread["cases"]]
     assert [int(r[3]) for r in rows] == its and len(its) >= 3
     assert f"({max(its) / min(its):.2f}x)" in written["path_spread_quick.md"]
+
+    # the rank scaling: one row per mesh size, the 2-rank speed-up recomputed here
+    runs = {d["ranks"]: d for d in (json.loads(p.read_text()) for p in
+                                    (DOCS / "results" / "scaling").glob("ranks_*.json"))}
+    rows = _rows(written["scaling.md"])
+    assert len(rows) == len(runs[1]["sizes"]) >= 4
+    for row, one, two in zip(rows, runs[1]["sizes"], runs[2]["sizes"]):
+        assert int(row[1]) == one["n_dofs"] == two["n_dofs"]
+        speed_up = one["seconds_per_iteration"] / two["seconds_per_iteration"]
+        assert float(row[4].rstrip("x")) == pytest.approx(speed_up, abs=0.005)
+
+    # the sweep layouts: each sweep's wall time, iterations and curve difference
+    # (docs/clusters says every layout gives the first one's curves to round-off)
+    sweeps = json.loads((DOCS / "results" / "sweep_cost_quick.json").read_text())["sweeps"]
+    rows = _rows(written["sweep_cost_quick.md"])
+    assert [float(r[1]) for r in rows] == pytest.approx(
+        [s["wall_s"] for s in sweeps.values()], abs=0.05)
+    assert [int(r[3]) for r in rows] == [s["n_newton"] for s in sweeps.values()]
+    assert [float(r[4]) for r in rows] == pytest.approx(
+        [s["curve_difference"] for s in sweeps.values()], rel=0.06)
+    assert all(s["curve_difference"] < 1e-4 for s in sweeps.values()) and len(rows) >= 4
