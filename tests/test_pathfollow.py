@@ -293,7 +293,8 @@ def test_the_split_forms_of_frozen_cells_are_the_held_forms():
     """Residual, tangent, release and its gradient with half the cells frozen equal the
     forms with every cell active and those cells' history held at kappa_n; with it free
     they differ (the frozen part is not the active part). The residual is the one
-    compiled without the split, a dead load on a tagged side included."""
+    compiled whole, without the split and with the dead load on a tagged side, which
+    the problem compiles as a form of its own."""
     effects, triad, stretch, below = SEGMENTS["geometric triad softening"]
     msh = dmesh.create_rectangle(MPI.COMM_WORLD, [[0, 0], [1, 1]], [2, 2])
     right = dmesh.locate_entities_boundary(msh, 1, lambda x: np.isclose(x[0], 1.0))
@@ -316,7 +317,7 @@ def test_the_split_forms_of_frozen_cells_are_the_held_forms():
         A = fem_petsc.assemble_matrix(p.jacobian)
         A.assemble()
         D = p.mesh.comm.allreduce(fem.assemble_scalar(p.release_form), op=MPI.SUM)
-        return A, _vector(p.residual), D, _vector(p.release_gradient)
+        return A, _residual(p), D, _vector(p.release_gradient)
 
     p.free_history()
     free = assembled()
@@ -338,6 +339,28 @@ def test_the_split_forms_of_frozen_cells_are_the_held_forms():
         c.axpy(-1.0, a)
         assert b.norm() <= 1e-12 * a.norm() and c.norm() > 1e-6 * a.norm()
     assert held[2] > 0.0
+
+def test_the_residual_with_a_dead_load_is_the_one_compiled_as_one_form():
+    """The residual the problem assembles (its model's, minus the load's form) equals the
+    residual and the load compiled together."""
+    effects, triad, stretch, _ = SEGMENTS["geometric triad softening"]
+    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [[0, 0], [1, 1]], [3, 3])
+    right = dmesh.locate_entities_boundary(msh, 1, lambda x: np.isclose(x[0], 1.0))
+    facets = dmesh.meshtags(msh, 1, right, np.full(right.size, 3, dtype=np.int32))
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
+    model = TriadComposite(triads=from_directions([triad], [1.0], [effects.geometric_stage]),
+                           effects=effects, plane=True)
+    load = fem.Constant(msh, compat.ScalarType(2e5))
+    p = TriadProblem(msh, model, "hencky", scheme="implex",
+                     external=lambda v: load * v[0] * ds(3))
+    _set_stretch(p, stretch, 2)
+    v = ufl.split(p.R_internal.arguments()[0])[0]
+    whole = _vector(compat.form(p.R_internal - load * v[0] * ds(3)))
+    b = _residual(p)
+    assert _vector(p.external_load).norm() > 1e-3 * whole.norm()  # the load counts
+    b.axpy(-1.0, whole)
+    assert b.norm() <= 1e-12 * whole.norm()
+
 
 # -- finite-difference checks of the tangent and of the release's derivative ------------
 
@@ -492,6 +515,14 @@ def test_points_that_cycle_follow_their_drive_or_are_held(hold):
 def _vector(form):
     b = fem_petsc.assemble_vector(form)
     b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    return b
+
+
+def _residual(problem):
+    """The residual the solver assembles: the internal virtual work minus the dead
+    load's."""
+    b = fem_petsc.create_vector(problem.residual)
+    problem.assemble_residual(b)
     return b
 
 

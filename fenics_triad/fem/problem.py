@@ -20,6 +20,7 @@ import contextlib
 import math
 
 from mpi4py import MPI
+from petsc4py import PETSc
 
 import numpy as np
 import ufl
@@ -166,8 +167,12 @@ class TriadProblem:
                  + self._virtual_work(T_n, u, e33, dw, damage_cap) * dxs(FROZEN))
         else:
             R = self.R_internal
-        if external is not None:
-            R = R - external(v)
+        # The dead load is a form of its own: the model's residual is then one compiled
+        # kernel for every sigma_xx, and the load's is a few lines (a facet integral).
+        # Its derivative is zero, so the tangent is R's either way.
+        self._external = None if external is None else compat.form(external(v))
+        self._external_vec = None if external is None else \
+            fem_petsc.create_vector(self._external)
         J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
         self._energy_forms(damage_psi, broken_psi)
         if self._split is not None:
@@ -220,8 +225,29 @@ class TriadProblem:
     # -- the forms the solver assembles ------------------------------------------------
     @property
     def residual(self):
-        """The residual form (the internal virtual work minus the external load's)."""
+        """The internal virtual work's form (``assemble_residual`` subtracts the dead
+        load's)."""
         return self._forms["residual"]
+
+    @property
+    def external_load(self):
+        """The dead load's virtual work, a form of its own (None without a load)."""
+        return self._external
+
+    def assemble_residual(self, b) -> None:
+        """b = the residual at the current state: the internal virtual work minus the
+        dead load's, ghosts summed (b's entries are overwritten)."""
+        with b.localForm() as bl:
+            bl.set(0.0)
+        fem_petsc.assemble_vector(b, self.residual)
+        if self._external is not None:
+            f = self._external_vec
+            with f.localForm() as fl:
+                fl.set(0.0)
+            fem_petsc.assemble_vector(f, self._external)
+            with b.localForm() as bl, f.localForm() as fl:  # the ghosts' shares too
+                bl.axpy(-1.0, fl)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
 
     @property
     def jacobian(self):

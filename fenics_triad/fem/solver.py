@@ -250,10 +250,7 @@ class BorderedNewton:
 
     # -- assembled quantities --------------------------------------------------------
     def _assemble_residual(self) -> None:
-        with self.b.localForm() as bl:
-            bl.set(0.0)
-        fem_petsc.assemble_vector(self.b, self.p.residual)
-        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.p.assemble_residual(self.b)
 
     def reaction(self) -> float:
         """Force on the moving grip per unit thickness: the residual's action on g."""
