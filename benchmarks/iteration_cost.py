@@ -1,8 +1,11 @@
 """Time per Newton iteration: the full triad model against plain neo-Hookean.
 
 Both on the same gap-test mesh and the same mixed space (P1 u, DG0 e33, plane stress),
-measured in one run. One iteration = assemble the Jacobian and residual, factorise with
-MUMPS and solve. Prints one JSON object; the figure is ``ratio`` (full / neo-Hookean).
+measured in one run; the full model's forms are those at a fixed history (the staggered
+scheme's and IMPL-EX's), whatever scheme the scene sets. One iteration = assemble the
+Jacobian and residual, factorise with MUMPS and solve. Prints one JSON object; the
+figure is ``ratio`` (full / neo-Hookean). On one rank ``petsc_lu`` has both again with
+PETSc's own LU (``solver.linear_solver``).
 
 Under dissipation control (the implicit scheme) an iteration assembles the implicit
 forms, which carry the damage laws' derivatives where damage can grow, and the release D
@@ -40,6 +43,9 @@ from fenics_triad.model.kinematics import deformation_gradient
 
 ROOT = Path(__file__).resolve().parents[1]
 DISSIPATION = ['solver.scheme="implicit"', 'solver.control="dissipation"']
+# the full model's forms at a fixed history, as the staggered scheme and IMPL-EX assemble
+# them, whatever the scene's scheme (the ratio's reference since it was first measured)
+FIXED_HISTORY = ['solver.scheme="staggered"', 'solver.control="crack_opening"']
 
 
 def neo_hookean_forms(W, mu=0.5e6, lmbda=25e6, quadrature_degree=1):
@@ -55,7 +61,7 @@ def neo_hookean_forms(W, mu=0.5e6, lmbda=25e6, quadrature_degree=1):
     return w, compat.form(R), compat.form(Jac)
 
 
-def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False):
+def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False, lu="mumps"):
     """Mean wall time of n iterations at a uniformly stretched state (no BCs: a tiny
     shift keeps the LU non-singular). With ``phases``: a dict of the mean seconds of
     Jacobian assembly, residual assembly and LU factorise + solve, and their total."""
@@ -67,7 +73,9 @@ def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False):
     ksp = PETSc.KSP().create(w.function_space.mesh.comm)
     ksp.setType("preonly")
     ksp.getPC().setType("lu")
-    ksp.getPC().setFactorSolverType("mumps")
+    ksp.getPC().setFactorSolverType(lu)
+    if lu == "petsc":  # as BorderedNewton orders it
+        ksp.getPC().setFactorOrdering("qmd")
     times = []
     for _ in range(n + 1):
         t0 = time.perf_counter()
@@ -131,7 +139,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     comm = MPI.COMM_WORLD
     t0 = time.perf_counter()
-    gap_test = GapTest(load_scene(a.scene), comm)
+    gap_test = GapTest(load_scene(a.scene, FIXED_HISTORY), comm)
     t_build_full = time.perf_counter() - t0
     p = gap_test.problem
     t0 = time.perf_counter()
@@ -140,6 +148,12 @@ def main(argv=None):
     full = time_iterations(p.w, p.residual, p.jacobian, a.iterations, phases=True)
     nh = time_iterations(w_nh, R_nh, J_nh, a.iterations, phases=True)
     t_full, t_nh = full["total_s"], nh["total_s"]
+    petsc_lu = None
+    if comm.size == 1:  # solver.linear_solver = "petsc", PETSc's own LU
+        petsc_lu = dict(full=time_iterations(p.w, p.residual, p.jacobian, a.iterations,
+                                             phases=True, lu="petsc"),
+                        neo_hookean=time_iterations(w_nh, R_nh, J_nh, a.iterations,
+                                                    phases=True, lu="petsc"))
     gap_test.solver.destroy()
     # the same model built for dissipation control: the implicit forms and the release
     dissipation = GapTest(load_scene(a.scene, DISSIPATION), comm)
@@ -150,7 +164,7 @@ def main(argv=None):
     out = dict(ratio=t_full / t_nh, seconds_per_iteration_full=t_full,
                seconds_per_iteration_neo_hookean=t_nh, n_dofs=gap_test.n_dofs, ranks=comm.size,
                iterations=a.iterations, phases_full=full, phases_neo_hookean=nh,
-               implicit=implicit,
+               implicit=implicit, petsc_lu=petsc_lu,
                dissipation_iteration_s=act["total_s"] + act["release_s"]
                + act["release_gradient_s"],
                build_s_full=t_build_full,

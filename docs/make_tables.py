@@ -153,8 +153,16 @@ def iteration_cost_table(path: Path) -> str:
                      f"{1e3 * total['active']:.2f} ({total['active'] / nh['total_s']:.2f}x "
                      f"neo-Hookean) | {1e3 * total['frozen']:.2f} "
                      f"({total['frozen'] / nh['total_s']:.2f}x) |")
+    lu = d.get("petsc_lu")
+    if lu:  # solver.linear_solver = "petsc", one rank
+        lines += ["", "| PETSc's own LU, per iteration [ms] | full model | neo-Hookean | ratio |",
+                  "|---|---:|---:|---:|"]
+        for k in ("lu_s", "total_s"):
+            f, n = lu["full"][k], lu["neo_hookean"][k]
+            lines.append(f"| {names[k]} | {1e3 * f:.2f} | {1e3 * n:.2f} | {f / n:.2f} |")
     return ("\n".join(lines) + f"\n\n`{Path(d['scene']).name}`, {d['n_dofs']} dofs, "
-            f"{d['iterations']} iterations each. {caption([d.get('run')])}\n")
+            f"{d['iterations']} iterations each; the full model's forms at a fixed history "
+            f"(staggered and IMPL-EX). {caption([d.get('run')])}\n")
 
 
 def path_spread_table(path: Path) -> str:

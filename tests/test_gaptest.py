@@ -459,3 +459,25 @@ def test_compile_fills_the_cache_so_that_runs_compile_nothing(tmp_path):
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 3 and "max_steps" in r.stderr, r.stderr[-2000:]
     assert sorted(cache.glob("*.c.cached")) == entries
+
+
+def test_petsc_lu_gives_the_mumps_curve_on_one_rank_and_is_refused_on_more(tmp_path):
+    """solver.linear_solver = "petsc" (PETSc's own LU, no pivoting) gives the quick
+    scene's MUMPS curve at 872 kPa to Newton's tolerance; on more ranks the scene is
+    refused, naming the key, before any form is built."""
+    from fenics_triad.errors import InputError
+    from fenics_triad.gaptest.specimen import GapTest
+
+    comm = MPI.COMM_WORLD
+    side = "loading.sigma_xx=872e3"
+    scene = load_scene(QUICK, [side, 'solver.linear_solver="petsc"'])
+    if comm.size > 1:
+        with pytest.raises(InputError, match="solver.linear_solver"):
+            GapTest(scene, comm)
+        return
+    petsc = run_scene(scene, tmp_path / "petsc")
+    mumps = run_scene(load_scene(QUICK, [side]), tmp_path / "mumps")
+    assert petsc["completed"] and mumps["completed"]
+    assert petsc["n_steps"] == mumps["n_steps"]
+    for key in ("P_max_N", "G_f_J_m2", "W_J"):
+        assert petsc[key] == pytest.approx(mumps[key], rel=1e-5), key

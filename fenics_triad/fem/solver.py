@@ -51,11 +51,12 @@ from dolfinx.fem import petsc as fem_petsc
 
 from .. import compat
 
-__all__ = ["MODES", "BorderedNewton", "CriticalMode", "HistoryBounds", "NewtonResult"]
+__all__ = ["LU_SOLVERS", "MODES", "BorderedNewton", "CriticalMode", "HistoryBounds", "NewtonResult"]
 
 log = logging.getLogger(__name__)
 
 MODES = ("grip", "opening", "dissipation")
+LU_SOLVERS = ("mumps", "petsc")
 
 
 @dataclasses.dataclass
@@ -212,13 +213,20 @@ class BorderedNewton:
             may differ from the one committed before the solve goes another round.
         accept_mismatch: after ``max_rounds`` rounds, the largest such difference that
             is still accepted (the state lags the committed history there by that much).
+        lu: the LU of K, "mumps" (any ranks) or "petsc" (PETSc's own, one rank, no
+            pivoting: a zero pivot fails the factorisation as a singular K does).
         active_margin: implicit scheme: each solve freezes the cells where this many
             times the starting state's drive grows no damage (HistoryBounds); None: none.
     """
 
     def __init__(self, problem, bcs, grip_dofs, constraint=None, rtol=1e-8, atol=1e-10,
                  max_iterations=25, release_rtol=1e-2, max_flips=2, history_tolerance=1e-2,
-                 accept_mismatch=0.05, max_rounds=4, active_margin=HistoryBounds.MARGIN):
+                 accept_mismatch=0.05, max_rounds=4, active_margin=HistoryBounds.MARGIN,
+                 lu="mumps"):
+        if lu not in LU_SOLVERS:
+            raise ValueError(f"lu: expected one of {LU_SOLVERS}, got {lu!r}")
+        if lu == "petsc" and problem.mesh.comm.size > 1:
+            raise ValueError("lu: PETSc's own LU runs on one rank only")
         self.p, self.bcs = problem, list(bcs)
         self.active_margin = active_margin
         self.rtol, self.atol, self.max_iterations = rtol, atol, max_iterations
@@ -242,7 +250,9 @@ class BorderedNewton:
         self.ksp.setType("preonly")
         pc = self.ksp.getPC()
         pc.setType("lu")
-        pc.setFactorSolverType("mumps")
+        pc.setFactorSolverType(lu)
+        if lu == "petsc":  # minimum degree: the fastest of PETSc's orderings on these meshes
+            pc.setFactorOrdering("qmd")
         self.ksp.setErrorIfNotConverged(True)
         self.n_factorisations = 0
         self._d1_current = False  # d1 belongs to the current factorisation

@@ -191,6 +191,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "stagger_tolerance": _frac(1.0e-3, "staggered: passes until max \\|delta omega\\| "
                                    "below this"),
         "max_staggers": _count(30, "staggered: fixed-point passes per step before a cut"),
+        "linear_solver": _choice("mumps", "LU of the Newton steps: MUMPS, or PETSc's own "
+                                 "(one rank only)", "mumps", "petsc"),
         "rtol": _frac(1.0e-6, "Newton: residual norm relative to the unconstrained one",
                       high_open=True),
         "atol": Key(1.0e-10, "", "Newton: absolute residual norm", 0.0, 1e3, low_open=True),

@@ -84,6 +84,9 @@ class GapTest:
         paper's plain jersey at the scene's stitch size)."""
         self.scene, self.comm = scene, comm
         g, m = scene["geometry"], scene["model"]
+        if scene["solver"]["linear_solver"] == "petsc" and comm.size > 1:
+            raise InputError("solver.linear_solver", f"'petsc' is PETSc's LU on one rank; "
+                             f"on {comm.size} ranks use 'mumps'", scene.get("source"))
         self.params = scene_parameters(scene)
         if msh is None:
             msh, facets = gap_test_mesh(scene, comm)
@@ -139,7 +142,8 @@ class GapTest:
         bcs, grip = self._boundary_conditions()
         self.notch_gauge, control = self._opening_vectors()
         self.solver = BorderedNewton(self.problem, bcs, grip, control,
-                                     sol["rtol"], sol["atol"], sol["max_iterations"])
+                                     sol["rtol"], sol["atol"], sol["max_iterations"],
+                                     lu=sol["linear_solver"])
         self.path_settings = self._path_settings() if sol["control"] == "dissipation" else None
         self._right_uy = None
         self.n_dofs = self.problem.W.dofmap.index_map.size_global * \
