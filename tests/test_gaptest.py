@@ -58,6 +58,13 @@ def test_quick_scene_runs_to_separation(shared_tmp):
     dW = np.where(new, np.where(on_top, 0.5 * (P[1:] + P[:-1]), P[1:]) * np.diff(top), 0.0)
     W = dW.sum()
     assert s["W_J"] == pytest.approx(W, rel=1e-6)
+    # no potential (geometric stage on): each unstable jump books the secant energy its
+    # damage growth releases, a part of the per-cell account
+    regions = (s["dissipated_crack_row_J"] + s["dissipated_band_off_row_J"]
+               + s["dissipated_outside_band_J"])
+    assert s["n_unstable_jumps"] > 0 and np.isnan(s["dissipated_J"])
+    assert 0.0 <= s["least_jump_release_J"] <= s["energy_released_in_jumps_J"] / \
+        s["n_unstable_jumps"] and s["energy_released_in_jumps_J"] < regions
     assert s["W_J"] > s["W_path_J"]  # the loop the machine cannot follow is not recovered
     # W to the peak: the same sum over the steps up to P_max's (row step_P_max, 1-based)
     k = s["step_P_max"]

@@ -496,8 +496,12 @@ class GapTestRun:
             significant = abs(sum(ends)) > 2e-3 * max(e.stored, psi)
             jump = significant and abs(ends[1] - ends[0]) > 0.5 * abs(sum(ends))
         if jump:
-            released = e.external - external_n - (psi - e.stored)
-            e.dissipated += released
+            if gap_test.model.has_potential:  # what the balance leaves, dissipated
+                released = e.external - external_n - (psi - e.stored)
+                e.dissipated += released
+            else:  # no balance to close: the secant energy its damage growth releases
+                released = 0.5 * sum(ends)
+                e.dissipated = math.nan
             e.released_in_jumps += released
             e.least_jump_release = min(e.least_jump_release, released)
             e.jumps += 1
