@@ -317,6 +317,29 @@ def test_crack_row_cohesive_law_is_the_point_s_work_and_opens_only_with_damage()
     assert np.abs(w_c[undamaged]).max() < 1e-3 * r * h_ref
 
 
+def test_the_crack_row_point_is_the_laws_own_whatever_the_band_settings():
+    """The calibrated crack-row point (r = 1) of a model whose band starts at its peak,
+    along the opening, keeping the post-onset energy, is the plain model's: so a model
+    calibrates its band from its own point (start_band_at), and unknown names are
+    refused."""
+    plain = TriadComposite(P)
+    starts = mp.crack_row_peak_history(plain)
+    banded = TriadComposite(P, band_axis="opening", band_energy="post_onset")
+    banded.start_band_at(starts)
+    assert banded.band_starts == starts and len(starts) == plain.n_history
+    paths = [mp.crack_row_path(mp.PointModel(m, measure="hencky"), 1.0, 0.8, 801,
+                               history=True) for m in (plain, banded)]
+    for a, b in zip(*paths):
+        np.testing.assert_array_equal(a, b)
+    assert mp.crack_row_peak_history(banded) == starts
+    # the band's own branch does start there: past the peak a band of r < 1 differs
+    pm = mp.PointModel(banded, band=True, measure="hencky")
+    T = mp.crack_row_path(pm, 0.5, 0.8, 801)[1]
+    assert np.abs(T - paths[0][1]).max() > 1e-3 * np.abs(T).max()
+    with pytest.raises(ValueError, match="eps_X"):
+        banded.start_band_at({"eps_X": 0.1})
+
+
 def test_band_from_the_peak_keeps_the_crack_row_point_calibrated_to_its_peak():
     """band_start "peak" (h_ref/8, Hencky, on the opening): along the crack-row path the
     traction is the calibrated point's up to its peak, where each law's band branch then

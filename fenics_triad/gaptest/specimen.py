@@ -100,11 +100,8 @@ class GapTest:
                                     band_energy=m["band_energy"], band_axis=m["band_axis"],
                                     thickness=m["thickness_strain"])
         if m["band_start"] == "peak" and m["crack_band"] and self.model.effects.any_damage:
-            self.model = TriadComposite(
-                self.params, triads, self.model.effects, plane=True,
-                band_energy=m["band_energy"], band_axis=m["band_axis"],
-                thickness=m["thickness_strain"],
-                band_starts=material_point.crack_row_peak_history(self.model, m["strain"]))
+            self.model.start_band_at(
+                material_point.crack_row_peak_history(self.model, m["strain"]))
         ratio = None
         self.coarse = None  # local cells wider than h_ref: their softening is not regularised
         if m["crack_band"] and self.model.effects.any_damage:

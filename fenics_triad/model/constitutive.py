@@ -143,6 +143,17 @@ class TriadComposite:
         t = self.triads
         self._frames = [(t.n[k], t.m[k], t.l[k]) for k in range(len(t))]
 
+    def start_band_at(self, history: dict) -> None:
+        """Map each law's band branch from the strain ``history`` names (a law left out:
+        from its onset), as ``band_starts`` does; before any form is built from the model.
+        The crack-row point's own laws do not depend on it, so
+        ``model.start_band_at(material_point.crack_row_peak_history(model))`` calibrates
+        the band to the model's own peak."""
+        unknown = set(history) - set(self.history_names)
+        if unknown:
+            raise ValueError(f"band starts: no history {sorted(unknown)} in this model")
+        self.band_starts = dict(history)
+
     @property
     def has_potential(self) -> bool:
         """True when T = dpsi/dH with psi = 1/2 T : H at fixed damage.

@@ -224,9 +224,9 @@ def crack_row_peak_history(model: TriadComposite, measure: str = "hencky", e_end
 
     Raises RuntimeError if the traction has no peak before ``e_end``.
     """
-    calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane,
-                                thickness=model.thickness)
-    H, T, K = crack_row_path(PointModel(calibrated, measure=measure), 1.0, e_end, n,
+    # the point's own laws, not a band's: band_starts, band_axis and band_energy do not
+    # enter, so a model calibrates itself (TriadComposite.start_band_at)
+    H, T, K = crack_row_path(PointModel(model, measure=measure), 1.0, e_end, n,
                              history=True)
     e = H[:, 1, 1]
     t = T[:, 1, 1] * {"hencky": np.exp(-e), "green": np.sqrt(1 + 2 * e),
@@ -234,7 +234,7 @@ def crack_row_peak_history(model: TriadComposite, measure: str = "hencky", e_end
     i = int(np.argmax(t))
     if i == n - 1:
         raise RuntimeError(f"crack_row_peak_history: the traction still rises at H_yy = {e_end}")
-    return dict(zip(calibrated.history_names, (float(k) for k in K[i])))
+    return dict(zip(model.history_names, (float(k) for k in K[i])))
 
 
 def crack_row_work(pm: PointModel, band_ratio: float, e_end: float, n: int,
@@ -283,6 +283,4 @@ def crack_row_fracture_work(model: TriadComposite, measure: str = "hencky",
     """Work per volume (J/m^3) to rupture the calibrated (r = 1) crack-row point of
     ``model``: :func:`crack_row_work` of its laws as calibrated, for a strain path in
     ``measure``. Times h_ref it is the crack band's fracture energy per crack area."""
-    calibrated = TriadComposite(model.params, model.triads, model.effects, model.plane,
-                                thickness=model.thickness)
-    return crack_row_work(PointModel(calibrated, measure=measure), 1.0, e_end, n)
+    return crack_row_work(PointModel(model, measure=measure), 1.0, e_end, n)
