@@ -289,6 +289,18 @@ def test_frozen_cells_leave_the_converged_path_as_it_is(margin):
     np.testing.assert_allclose(kappas, kappas_all, rtol=0.0, atol=1e-9)
 
 
+def _one_triad_square(n, effects, triad):
+    """An n x n unit square with its right side tagged 3 (its ds measure) and a one-triad
+    model: a problem small enough to compile and check forms in seconds."""
+    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [[0, 0], [1, 1]], [n, n])
+    right = dmesh.locate_entities_boundary(msh, 1, lambda x: np.isclose(x[0], 1.0))
+    facets = dmesh.meshtags(msh, 1, right, np.full(right.size, 3, dtype=np.int32))
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
+    model = TriadComposite(triads=from_directions([triad], [1.0], [effects.geometric_stage]),
+                           effects=effects, plane=True)
+    return msh, ds, model
+
+
 def test_the_split_forms_of_frozen_cells_are_the_held_forms():
     """Residual, tangent, release and its gradient with half the cells frozen equal the
     forms with every cell active and those cells' history held at kappa_n; with it free
@@ -296,12 +308,7 @@ def test_the_split_forms_of_frozen_cells_are_the_held_forms():
     compiled whole, without the split and with the dead load on a tagged side, which
     the problem compiles as a form of its own."""
     effects, triad, stretch, below = SEGMENTS["geometric triad softening"]
-    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [[0, 0], [1, 1]], [2, 2])
-    right = dmesh.locate_entities_boundary(msh, 1, lambda x: np.isclose(x[0], 1.0))
-    facets = dmesh.meshtags(msh, 1, right, np.full(right.size, 3, dtype=np.int32))
-    ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
-    model = TriadComposite(triads=from_directions([triad], [1.0], [effects.geometric_stage]),
-                           effects=effects, plane=True)
+    msh, ds, model = _one_triad_square(2, effects, triad)
     # a dead load on a tagged side: the split keeps the facet integrals
     p = TriadProblem(msh, model, "hencky", scheme="implicit", release=True,
                      external=lambda v: 1e5 * v[0] * ds(3))
@@ -340,16 +347,12 @@ def test_the_split_forms_of_frozen_cells_are_the_held_forms():
         assert b.norm() <= 1e-12 * a.norm() and c.norm() > 1e-6 * a.norm()
     assert held[2] > 0.0
 
+
 def test_the_residual_with_a_dead_load_is_the_one_compiled_as_one_form():
     """The residual the problem assembles (its model's, minus the load's form) equals the
     residual and the load compiled together."""
     effects, triad, stretch, _ = SEGMENTS["geometric triad softening"]
-    msh = dmesh.create_rectangle(MPI.COMM_WORLD, [[0, 0], [1, 1]], [3, 3])
-    right = dmesh.locate_entities_boundary(msh, 1, lambda x: np.isclose(x[0], 1.0))
-    facets = dmesh.meshtags(msh, 1, right, np.full(right.size, 3, dtype=np.int32))
-    ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
-    model = TriadComposite(triads=from_directions([triad], [1.0], [effects.geometric_stage]),
-                           effects=effects, plane=True)
+    msh, ds, model = _one_triad_square(3, effects, triad)
     load = fem.Constant(msh, compat.ScalarType(2e5))
     p = TriadProblem(msh, model, "hencky", scheme="implex",
                      external=lambda v: load * v[0] * ds(3))
