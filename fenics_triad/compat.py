@@ -48,11 +48,50 @@ else:
 #: JIT options for every form and Expression (a long timeout: parallel cold compiles wait).
 # A long timeout: processes that find another one compiling the same form wait for it
 # (FFCx's default of 10 s fails a sweep run as parallel jobs on a cold cache). -O1 -g0:
-# the full model's cold JIT 31 s -> 20 s against -O2 with debug information, with the
-# same time per iteration and the same curve to the last digit (benchmarks/iteration_cost.py).
+# a shorter cold compile than -O2 with debug information, at the same time per iteration
+# and the same curve (docs/cost.md).
 JIT_OPTIONS = {"cffi_extra_compile_args": ["-O1", "-g0"], "timeout": 600}
 if os.environ.get("FENICS_TRIAD_JIT_CACHE"):  # e.g. a node-local cache on a cluster
     JIT_OPTIONS["cache_dir"] = os.environ["FENICS_TRIAD_JIT_CACHE"]
+
+
+def _indexed_value_numbering() -> bool:
+    """Let FFCx's value numbering find a graph node by a dict, not a linear search.
+
+    Both releases' ``ValueNumberer.get_node_symbols`` scan every node of the integrand's
+    scalar graph, comparing expressions, for each operand of a ListTensor, Variable or
+    ComponentTensor: quadratic in the graph's size, and for the 16-triad forms the
+    largest part of FFCx's own time. A dict keyed by the same expressions (UFL hashes
+    and compares them structurally) returns the same first node, so the generated code
+    is the same byte for byte (a test compares it). False where FFCx differs."""
+    try:
+        from ffcx.ir.analysis import valuenumbering
+    except ImportError:
+        return False
+    numberer = getattr(valuenumbering, "ValueNumberer", None)
+    if numberer is None or not hasattr(numberer, "get_node_symbols"):
+        return False
+
+    def get_node_symbols(self, expr):
+        index = self.__dict__.get("_node_index")
+        if index is None or self._indexed_nodes != len(self.G.nodes):  # built, or grown
+            index = {}
+            for i, v in self.G.nodes.items():
+                index.setdefault(v["expression"], i)
+            self._node_index, self._indexed_nodes = index, len(self.G.nodes)
+        return self.V_symbols[index[expr]]
+
+    global _LINEAR_NODE_SYMBOLS
+    _LINEAR_NODE_SYMBOLS = numberer.get_node_symbols
+    numberer.get_node_symbols = get_node_symbols
+    return True
+
+
+_LINEAR_NODE_SYMBOLS = None  # FFCx's own search, kept for the test that compares them
+
+
+#: whether FFCx's value numbering is indexed (:func:`_indexed_value_numbering`)
+INDEXED_VALUE_NUMBERING = _indexed_value_numbering()
 
 
 def _lagrange(msh, degree, shape=(), family="Lagrange"):

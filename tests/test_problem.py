@@ -119,3 +119,38 @@ def test_thickness_hypothesis_in_the_forms(thickness):
     owned = owned[owned < r.getLocalSize()]
     E = model.params.matrix.E
     np.testing.assert_allclose(r.array[owned], E * e33 / 18, rtol=1e-10)  # 18 cells
+
+
+def test_indexed_value_numbering_gives_ffcx_s_own_kernels(tmp_path, monkeypatch):
+    """compat finds FFCx's graph nodes by a dict instead of FFCx's linear search: a triad
+    model's residual and Jacobian compile to the same C, byte for byte."""
+    if not compat.INDEXED_VALUE_NUMBERING:
+        pytest.skip("this FFCx's value numbering is not the one compat indexes")
+    from dolfinx import jit
+    from ffcx.ir.analysis import valuenumbering
+
+    from fenics_triad.model.constitutive import Effects
+    from fenics_triad.model.knit import plain_jersey
+
+    msh = dmesh.create_unit_square(MPI.COMM_SELF, 2, 2)
+    model = TriadComposite(triads=plain_jersey().merged(2), plane=True,
+                           effects=Effects(matrix_damage=False, yarn_transverse_damage=False))
+    p = TriadProblem(msh, model, "hencky", scheme="implex")
+    forms = (p.R_internal, ufl.derivative(p.R_internal, p.w, ufl.TrialFunction(p.W)))
+    calls, codes = [], {}
+
+    def counted(search):
+        def get_node_symbols(self, expr):
+            calls.append(search)
+            return search(self, expr)
+        return get_node_symbols
+
+    for name, search in (("linear", compat._LINEAR_NODE_SYMBOLS),
+                         ("indexed", valuenumbering.ValueNumberer.get_node_symbols)):
+        monkeypatch.setattr(valuenumbering.ValueNumberer, "get_node_symbols", counted(search))
+        cache = tmp_path / name
+        for f in forms:  # the same UFL objects, each release's own JIT entry point
+            jit.ffcx_jit(MPI.COMM_SELF, f, {}, {**compat.JIT_OPTIONS, "cache_dir": str(cache)})
+        codes[name] = {c.name: c.read_bytes() for c in cache.glob("*.c")}
+    assert calls.count(compat._LINEAR_NODE_SYMBOLS) > 100  # the search was exercised
+    assert len(codes["linear"]) == 2 and codes["indexed"] == codes["linear"]
