@@ -42,13 +42,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable
-from typing import NamedTuple
 
 import numpy as np
 import ufl
 
-from .parameters import Matrix, YarnAxialDamage, YarnTransverseDamage
+from .parameters import NUMPY_OPS, Matrix, YarnAxialDamage, YarnTransverseDamage
 
 __all__ = [
     "GeometricStage",
@@ -79,28 +77,6 @@ def max_principal_strain(H, plane: bool = True):
 
         e1 = eigenvalues_sym3(H)[0]
     return ufl.max_value(e1, 0.0)
-
-
-class _Ops(NamedTuple):
-    """The operations a damage law is written with: UFL's for the forms, numpy's for the
-    band's calibration integrals, so each law is written once."""
-
-    where: Callable
-    le: Callable
-    lt: Callable
-    ge: Callable
-    maximum: Callable
-    exp: Callable
-
-
-UFL_OPS = _Ops(ufl.conditional, ufl.le, ufl.lt, ufl.ge, ufl.max_value, ufl.exp)
-NUMPY_OPS = _Ops(np.where, np.less_equal, np.less, np.greater_equal, np.maximum, np.exp)
-
-
-def _linear_ramp(eps, eps0: float, eps1: float, ops: _Ops = UFL_OPS):
-    # eqs. (15) and (20): linear from eps0 to eps1
-    t = (eps - eps0) / (eps1 - eps0)
-    return ops.where(ops.le(eps, eps0), 0.0, ops.where(ops.ge(eps, eps1), 1.0, t))
 
 
 def band_stretch(r, beta: float = 0.0):
@@ -230,8 +206,7 @@ def matrix_damage(eps_m, mat: Matrix, r=1.0, total: bool = False, measure: str =
     ``measure``: the strain measure of eps_m, in which the band finds the opening.
     ``start``: where the band's branch begins (None: the onset eps_mc)."""
     start, beta = _start(mat, start, total)
-    return _in_band(lambda e: _linear_ramp(e, mat.eps_mc, mat.eps_mf), eps_m, start, r,
-                    beta, measure)
+    return _in_band(mat.omega, eps_m, start, r, beta, measure)
 
 
 def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0, total: bool = False,
@@ -242,30 +217,8 @@ def yarn_axial_damage(eps_N, law: YarnAxialDamage, r=1.0, total: bool = False,
     ``stage``: the triad's geometric stage (10), the stress the band maps (None: eq. 11's
     linear yarn). ``start``: where the band's branch begins (None: the onset eps_N0)."""
     start, beta = _start(law, start, total, stage)
-    return _in_band(lambda e: _axial(e, law), eps_N, start, r, beta, measure,
+    return _in_band(law.omega, eps_N, start, r, beta, measure,
                     _linear if stage is None else stage.stress)
-
-
-def _axial(e, law: YarnAxialDamage, ops: _Ops = UFL_OPS):
-    # eq. (19): the drop to eps_N1, then the exponential tail
-    es = ops.maximum(e, law.eps_N0)  # keeps the inactive branches finite
-    stage2 = (1 + law.R_drop) * (1 - law.eps_N0 / es)
-    stage3 = 1 - law.R_1 / es * ops.exp(-law.R_2 * (es - law.eps_N0) ** law.q)
-    return ops.where(ops.le(e, law.eps_N0), 0.0, ops.where(ops.lt(e, law.eps_N1), stage2, stage3))
-
-
-def _omega(law, e, ops: _Ops = NUMPY_OPS):
-    """The damage of a law (Matrix, YarnAxialDamage or YarnTransverseDamage) at its
-    driving strain e, undamaged by the band (r = 1)."""
-    if isinstance(law, YarnAxialDamage):
-        return _axial(e, law, ops)
-    return _linear_ramp(e, law.damage_onset, law.damage_end, ops)
-
-
-def _ramp_energy(eps0: float, eps1: float) -> float:
-    # int (1 - omega) eps d eps over the linear ramp of omega from eps0 to eps1
-    d = eps1 - eps0
-    return eps0 * d / 2 + d**2 / 6
 
 
 @functools.cache  # the laws are frozen dataclasses; the axial tail is integrated once
@@ -280,21 +233,13 @@ def onset_energy_fraction(law, stage: GeometricStage | None = None, c: float = 1
     YarnAxialDamage s(eps_N), integrated numerically; for YarnTransverseDamage s(c eps_T),
     with c = eps_N / eps_T (``c``), in closed form.
     """
-    if stage is not None and isinstance(law, YarnTransverseDamage):
+    if stage is not None and law.transverse:
         beta = _staged_transverse_beta(law, stage, c)
         return beta / (1 + beta)
     if stage is not None:
         return _staged_onset_fraction(law, stage)
     eps0 = law.damage_onset
-    if not isinstance(law, YarnAxialDamage):
-        post = _ramp_energy(eps0, law.damage_end)
-    else:  # the drop's area in closed form, the tail's by the trapezoid rule
-        d1 = law.eps_N1 - law.eps_N0
-        x = np.linspace(d1, law.damage_end - eps0, 200001)
-        tail = (1 - _axial(eps0 + x, law, NUMPY_OPS)) * (eps0 + x)
-        post = eps0 * d1 - law.R_drop * d1**2 / 2 + float(
-            np.sum(0.5 * (tail[1:] + tail[:-1]) * np.diff(x)))
-    return 0.5 * eps0**2 / (0.5 * eps0**2 + post)
+    return 0.5 * eps0**2 / (0.5 * eps0**2 + law.post_onset_area())
 
 
 def _staged_onset_fraction(law: YarnAxialDamage, stage: GeometricStage) -> float:
@@ -305,9 +250,9 @@ def _staged_onset_fraction(law: YarnAxialDamage, stage: GeometricStage) -> float
     onset = 0.5 * k * sw**2 + 0.5 * ((e0 - a) ** 2 - (sw - a) ** 2)
     e2 = np.linspace(e0, e1, 20001)
     e2[-1] = np.nextafter(e1, e0)  # the drop's branch up to eps_N1, not the tail's
-    drop = (1 - _axial(e2, law, NUMPY_OPS)) * stage.stress(e2)
+    drop = (1 - law.omega(e2, NUMPY_OPS)) * stage.stress(e2)
     x = np.linspace(e1 - e0, law.damage_end - e0, 200001)
-    tail = (1 - _axial(e0 + x, law, NUMPY_OPS)) * stage.stress(e0 + x)
+    tail = (1 - law.omega(e0 + x, NUMPY_OPS)) * stage.stress(e0 + x)
     post = sum(float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(g)))
                for f, g in ((drop, e2), (tail, x)))
     return onset / (onset + post)
@@ -342,13 +287,13 @@ def start_energy_ratio(law, start: float, stage: GeometricStage | None = None,
     def s(e):
         if stage is None:
             return e
-        if isinstance(law, YarnTransverseDamage):
+        if law.transverse:
             return stage.stress(e * (1.0 if c is None else max(float(c), 1e-6)))
         return stage.stress(e)
 
     def area(a, b):
         e = np.linspace(a, b, 200001)
-        f = (1 - _omega(law, e)) * s(e)
+        f = (1 - law.omega(e, NUMPY_OPS)) * s(e)
         return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(e)))
     return area(0.0, start) / area(start, end)
 
@@ -384,8 +329,7 @@ def yarn_transverse_damage(eps_T, law: YarnTransverseDamage, r=1.0, total: bool 
                                    c if staged else None) if total else 0.0)
     else:
         start = law.eps_T0
-    return _in_band(lambda e: _linear_ramp(e, law.eps_T0, law.eps_Tc), eps_T, start, r,
-                    beta, measure, stress)
+    return _in_band(law.omega, eps_T, start, r, beta, measure, stress)
 
 
 def _staged_transverse_beta(law: YarnTransverseDamage, stage: GeometricStage, c):

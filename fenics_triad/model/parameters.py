@@ -11,16 +11,20 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+import ufl
 
 from ..errors import InputError
 
 __all__ = [
     "ASSUMED",
     "Isotropic",
+    "LawOps",
     "Matrix",
     "Parameters",
     "TransverselyIsotropic",
@@ -30,10 +34,40 @@ __all__ = [
     "YarnTransverseDamage",
     "axial_law_jump",
     "load_parameters",
+    "NUMPY_OPS",
+    "UFL_OPS",
 ]
 
 #: Values the paper does not give; the default is an assumption.
 ASSUMED = {"yarn_geometric.E_N": "missing in Table I; 'same order as the matrix stiffness'"}
+
+
+class LawOps(NamedTuple):
+    """The operations a damage law is written with: UFL's for the forms, numpy's for the
+    crack band's calibration integrals, so that each law is written once."""
+
+    where: Callable
+    le: Callable
+    lt: Callable
+    ge: Callable
+    maximum: Callable
+    exp: Callable
+
+
+UFL_OPS = LawOps(ufl.conditional, ufl.le, ufl.lt, ufl.ge, ufl.max_value, ufl.exp)
+NUMPY_OPS = LawOps(np.where, np.less_equal, np.less, np.greater_equal, np.maximum, np.exp)
+
+
+def _ramp(e, e0: float, e1: float, ops: LawOps):
+    # the linear ramp of eqs. (15) and (20): 0 to e0, 1 from e1
+    t = (e - e0) / (e1 - e0)
+    return ops.where(ops.le(e, e0), 0.0, ops.where(ops.ge(e, e1), 1.0, t))
+
+
+def _ramp_area(e0: float, e1: float) -> float:
+    # int (1 - omega) e de over the ramp from e0 to e1
+    d = e1 - e0
+    return e0 * d / 2 + d**2 / 6
 
 
 def _positive(section: str, **values: float) -> None:
@@ -92,6 +126,17 @@ class Matrix(Isotropic):
     def damage_end(self) -> float:
         """Where it is complete (eps_mf)."""
         return self.eps_mf
+
+    #: driven by the yarn's transverse strain (a geometric stage acts on c eps_T)
+    transverse: ClassVar[bool] = False
+
+    def omega(self, e, ops: LawOps = UFL_OPS):
+        """Eq. (15): omega_m linear from eps_mc to eps_mf in the drive e (eps_m^+)."""
+        return _ramp(e, self.eps_mc, self.eps_mf, ops)
+
+    def post_onset_area(self) -> float:
+        """int (1 - omega_m) e de from eps_mc to eps_mf: the post-onset energy per unit E."""
+        return _ramp_area(self.eps_mc, self.eps_mf)
 
     def __post_init__(self):
         self._check("matrix")
@@ -181,6 +226,26 @@ class YarnAxialDamage:
         tail = (60 / self.R_2) ** (1 / self.q) if self.R_2 > 0 else math.inf
         return self.eps_N0 + max(2 * (self.eps_N1 - self.eps_N0), tail)
 
+    transverse: ClassVar[bool] = False
+
+    def omega(self, e, ops: LawOps = UFL_OPS):
+        """Eq. (19): omega_N of the drive e (eps_N): the drop to eps_N1, then the
+        exponential tail."""
+        es = ops.maximum(e, self.eps_N0)  # keeps the inactive branches finite
+        stage2 = (1 + self.R_drop) * (1 - self.eps_N0 / es)
+        stage3 = 1 - self.R_1 / es * ops.exp(-self.R_2 * (es - self.eps_N0) ** self.q)
+        return ops.where(ops.le(e, self.eps_N0), 0.0,
+                         ops.where(ops.lt(e, self.eps_N1), stage2, stage3))
+
+    def post_onset_area(self) -> float:
+        """int (1 - omega_N) e de from eps_N0 to :attr:`damage_end`: the drop's area in
+        closed form, the tail's by the trapezoid rule."""
+        e0, d1 = self.eps_N0, self.eps_N1 - self.eps_N0
+        x = np.linspace(d1, self.damage_end - e0, 200001)
+        tail = (1 - self.omega(e0 + x, NUMPY_OPS)) * (e0 + x)
+        return e0 * d1 - self.R_drop * d1**2 / 2 + float(
+            np.sum(0.5 * (tail[1:] + tail[:-1]) * np.diff(x)))
+
     def __post_init__(self):
         _positive("yarn_axial_damage", eps_N0=self.eps_N0, R_1=self.R_1, q=self.q)
         if not self.eps_N0 < self.eps_N1:
@@ -208,6 +273,16 @@ class YarnTransverseDamage:
     def damage_end(self) -> float:
         """Where it is complete (eps_Tc)."""
         return self.eps_Tc
+
+    transverse: ClassVar[bool] = True
+
+    def omega(self, e, ops: LawOps = UFL_OPS):
+        """Eq. (20): omega_T linear from eps_T0 to eps_Tc in the drive e (eps_T, eq. 17)."""
+        return _ramp(e, self.eps_T0, self.eps_Tc, ops)
+
+    def post_onset_area(self) -> float:
+        """int (1 - omega_T) e de from eps_T0 to eps_Tc: the post-onset energy per unit E."""
+        return _ramp_area(self.eps_T0, self.eps_Tc)
 
     def __post_init__(self):
         if not 0.0 <= self.eps_T0 < self.eps_Tc:
