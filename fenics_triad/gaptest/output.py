@@ -240,6 +240,7 @@ class ResultWriter:
             self._extra.append((fem.Function(self._dg0[0].function_space, name=name), values))
 
     def row(self, values: dict) -> None:
+        """Append one step's row to curve.csv (rank 0; missing columns empty)."""
         if self._csv is not None:
             self._csv.writerow([_fmt(values.get(c, "")) for c in CURVE_COLUMNS])
             self._fh.flush()
@@ -273,6 +274,7 @@ class ResultWriter:
         self.last_written = time
 
     def summary(self, data: dict) -> None:
+        """Write summary.json atomically (rank 0), as strict JSON."""
         if self.comm.rank == 0:
             tmp = self.dir / "summary.json.tmp"
             tmp.write_text(strict_json(data))

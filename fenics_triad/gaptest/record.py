@@ -16,6 +16,7 @@ __all__ = ["EnergyBook", "RunState"]
 @dataclasses.dataclass
 class _Record:
     def as_dict(self) -> dict:
+        """The record as plain data (for a checkpoint's JSON)."""
         return dataclasses.asdict(self)
 
     @classmethod

@@ -35,6 +35,7 @@ class Effects:
 
     @property
     def any_damage(self) -> bool:
+        """Whether any damage law is on (else the model has no history)."""
         return self.matrix_damage or self.yarn_axial_damage or self.yarn_transverse_damage
 
 
@@ -175,6 +176,7 @@ class TriadComposite:
 
     @property
     def n_history(self) -> int:
+        """Number of history components per quadrature point."""
         return len(self.history_names)
 
     def driving_strains(self, H) -> list:

@@ -25,6 +25,7 @@ def _cycle(*peaks, n=25):
 
 
 def CASES(params):
+    """The demo's cases: PDMS alone, one axial yarn, the composite; each with its path."""
     d = params.to_dict()
     pdms = {**d, "volume_fraction": {"matrix": 1.0, "yarn": 0.0}}
     yarn = {**d, "volume_fraction": {"matrix": 0.0, "yarn": 1.0}}
