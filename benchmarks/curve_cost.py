@@ -55,9 +55,9 @@ def main(argv=None):
     comm = MPI.COMM_WORLD
     tmp = tempfile.TemporaryDirectory() if a.out is None else None
     root = Path(comm.bcast(a.out or tmp.name, root=0))
-    base = load_scene(scene_file, DISSIPATION)["solver"]
-    halved = [f"solver.release_step={base['release_step'] / 2!r}",
-              f"solver.target_iterations={max(1, base['target_iterations'] // 2)}"]
+    base = load_scene(scene_file, DISSIPATION).solver
+    halved = [f"solver.release_step={base.release_step / 2!r}",
+              f"solver.target_iterations={max(1, base.target_iterations // 2)}"]
     result = dict(scene=scene_file, **_run(scene_file, DISSIPATION, root / "dissipation", comm))
     h = _run(scene_file, DISSIPATION + halved, root / "dissipation_halved", comm)
     result.update({f"{k}_halved": h[k] for k in ("completed", "n_steps", "n_newton", "wall_s",

@@ -41,7 +41,7 @@ else:
     groups = [("band size [m]", "mesh.band_size", [2e-3, 1e-3, 5e-4], 5e-4),
               # the step size of the scene's own control
               (("release step", "solver.release_step", [0.6, 0.3, 0.15], 0.15)
-               if load_scene(scene_file)["solver"]["control"] == "dissipation" else
+               if load_scene(scene_file).solver.control == "dissipation" else
                ("damage tolerance", "solver.damage_tolerance", [0.2, 0.1, 0.05], 0.05)),
               ("scheme", "solver.scheme", ["implex", "staggered", "implicit"], "implicit"),
               ("quadrature degree", "model.quadrature_degree", [1, 2], 2),

@@ -84,7 +84,7 @@ if comm.rank == 0:
 scene = load_scene(here / "gap_test_quick.toml")
 results = {"1x1 rib": run_scene(scene, out / "rib", comm, triads=rib),
            "plain jersey": run_scene(scene, out / "jersey", comm, triads=plain_jersey(
-               scene["geometry"]["stitch_width"], scene["geometry"]["stitch_height"]))}
+               scene.geometry.stitch_width, scene.geometry.stitch_height))}
 if comm.rank == 0:
     for name, s in results.items():
         print(f"{name:>12}: P_max {s['P_max_N']:6.2f} N, G_f {s['G_f_J_m2']:7.0f} J/m^2, "

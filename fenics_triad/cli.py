@@ -37,8 +37,8 @@ def _run_case(scene_path, out, overrides, a, restart=False, label="", comm=None)
     for c in compat.clear_stale_jit_entries():  # else the run would wait for it, and fail
         log.warning("%s: an unfinished compile older than the JIT timeout, marked failed", c)
     progress = Progress(comm, "none" if quiet else a.progress, a.progress_interval,
-                        label=label or a.progress_label, ramp_steps=scene["loading"]["ramp_steps"]
-                        if scene["loading"]["sigma_xx"] else 0)
+                        label=label or a.progress_label, ramp_steps=scene.loading.ramp_steps
+                        if scene.loading.sigma_xx else 0)
     try:
         summary = run_scene(scene, out, comm, progress, restart=restart)
     finally:
@@ -53,6 +53,7 @@ def _run_case(scene_path, out, overrides, a, restart=False, label="", comm=None)
 
 
 def cmd_run(a) -> int:
+    """`fenics-triad run`: one scene into --out, or a restart of --restart DIR."""
     if a.restart and a.out and Path(a.out).resolve() != Path(a.restart).resolve():
         raise InputError("--out", "a restart continues in its own directory; give --restart "
                          "DIR alone", a.out)
@@ -65,6 +66,7 @@ def cmd_run(a) -> int:
 
 
 def cmd_sweep(a) -> int:
+    """`fenics-triad sweep`: a scene at several sigma_xx, one case directory each."""
     from mpi4py import MPI
 
     try:
@@ -282,6 +284,7 @@ def _sweep_in_processes(a, values, out: Path, jobs: int):
 
 
 def cmd_plot(a) -> int:
+    """`fenics-triad plot`: the figures of a run's or a sweep's directory."""
     from .post.plots import plot_directory
 
     for f in plot_directory(Path(a.directory), a.experiment):
@@ -290,6 +293,7 @@ def cmd_plot(a) -> int:
 
 
 def cmd_point(a) -> int:
+    """`fenics-triad point`: the material point's demo paths and plots."""
     from .model.point_demo import run
 
     run(Path(a.out), a.params, quiet=a.quiet)
@@ -302,6 +306,7 @@ SHIPPED_SCENES = [Path(__file__).resolve().parents[1] / "demos" / name
 
 
 def cmd_compile(a) -> int:
+    """`fenics-triad compile`: every form and Expression of the scenes into the JIT cache."""
     from mpi4py import MPI
 
     from . import compat
@@ -317,10 +322,9 @@ def cmd_compile(a) -> int:
     cases = []
     for path in scenes:
         base = load_scene(path, a.set or [])
-        side = base["loading"]["sigma_xx"] or 1.0e3
+        side = base.loading.sigma_xx or 1.0e3
         for sigma in (0.0, side):
-            cases.append((path, sigma, load_scene(path, [*(a.set or []),
-                                                          f"loading.sigma_xx={sigma!r}"])))
+            cases.append((path, sigma, base.updated({"loading.sigma_xx": sigma})))
             check_inputs(cases[-1][2])
     stale = compat.clear_stale_jit_entries(a.stale_after) if comm.rank == 0 else []
     say = (lambda *x: None) if a.quiet or comm.rank else \
@@ -427,6 +431,8 @@ def _parser():
 
 
 def main(argv=None) -> int:
+    """The `fenics-triad` command; its exit status: 0 complete, 2 bad input, 3 the
+    solver could not go on or a signal stopped the run."""
     from mpi4py import MPI
 
     args = _parser().parse_args(argv)

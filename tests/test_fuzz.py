@@ -52,8 +52,8 @@ def _scene_data(path: Path) -> dict:
     return tomllib.loads(path.read_text())
 
 
-def _finite_numbers(scene: dict) -> bool:
-    return all(math.isfinite(v) for table in scene.values() if isinstance(table, dict)
+def _finite_numbers(scene) -> bool:
+    return all(math.isfinite(v) for table in scene.sections().values()
                for v in table.values() if isinstance(v, float))
 
 
@@ -77,7 +77,8 @@ def test_a_scene_key_is_refused_by_name_or_accepted_finite(scene, key, value):
             assert named == f"{sec}.{name}", text
         return
     assert _finite_numbers(full)
-    assert full[sec][name] == value or (isinstance(value, int) and full[sec][name] == float(value))
+    got = getattr(getattr(full, sec), name)
+    assert got == value or (isinstance(value, int) and got == float(value))
 
 
 @settings(max_examples=200, deadline=None)

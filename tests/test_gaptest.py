@@ -259,16 +259,16 @@ def _check_load_cell_zero(out, s):
     ramp = [r for r in rows if r["phase"] == "ramp"]
     F0 = float(ramp[-1]["force_N"])
     scene = load_scene(QUICK)
-    g = scene["geometry"]
+    g = scene.geometry
     assert s["F0_N"] == pytest.approx(F0, rel=1e-9)
-    assert 0 < F0 < 0.49 * 384e3 * g["width"] * g["thickness"]
+    assert 0 < F0 < 0.49 * 384e3 * g.width * g.thickness
     u = np.array([0.0] + [float(r["displacement_m"]) for r in rows if r["phase"] != "ramp"])
     P = np.array([F0] + [float(r["force_N"]) for r in rows if r["phase"] != "ramp"])
     assert s["P_max_tared_N"] == pytest.approx(P.max() - F0, rel=1e-9)
     assert np.all(np.diff(u) > 0)  # before damage the grip only opens
     W_tared = float(np.sum(0.5 * (P[1:] + P[:-1] - 2 * F0) * np.diff(u)))
     assert s["W_tared_J"] == pytest.approx(W_tared, rel=1e-6)
-    C0H0 = g["notch_length"] * g["thickness"]
+    C0H0 = g.notch_length * g.thickness
     assert s["G_f_tared_J_m2"] == pytest.approx(W_tared / C0H0, rel=1e-6)
 
 
@@ -298,7 +298,7 @@ def test_passes_that_halving_does_not_settle_are_not_cut_again(tmp_path, monkeyp
         return res, (max(err, 0.1) if passes else err), passes
 
     monkeypatch.setattr(BorderedNewton, "stagger", unsettled)
-    caplog.set_level(logging.DEBUG, logger="fenics_triad.gaptest.specimen")
+    caplog.set_level(logging.DEBUG, logger="fenics_triad.gaptest.controller")
     scene = load_scene(QUICK, ['solver.scheme="staggered"', "solver.max_steps=80"])
     s = run_scene(scene, tmp_path / "s", MPI.COMM_SELF)
     assert s["n_steps"] >= 80  # the run went on
@@ -306,7 +306,7 @@ def test_passes_that_halving_does_not_settle_are_not_cut_again(tmp_path, monkeyp
            if m.startswith("step ") and "staggering error" in m}
     with open(tmp_path / "s" / "curve.csv") as fh:
         rows = {int(r["step"]): r for r in csv.DictReader(fh)}
-    tol = scene["solver"]["stagger_tolerance"]
+    tol = scene.solver.stagger_tolerance
 
     def unsettled_at(n):  # accepted with its passes unsettled: by the jump rule
         return float(rows[n]["implex_error"]) > tol

@@ -182,7 +182,7 @@ def test_partition_boundary_runs_through_the_crack_band():
 
     scene = load_scene(QUICK)
     gap_test = GapTest(scene)
-    cells = _band_cells(gap_test.mesh, scene["mesh"]["band_height"])
+    cells = _band_cells(gap_test.mesh, scene.mesh.band_height)
     n_owned = gap_test.mesh.topology.index_map(2).size_local
     owned = int(np.count_nonzero(cells < n_owned))
     counts = MPI.COMM_WORLD.allgather(owned)

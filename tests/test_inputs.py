@@ -5,6 +5,7 @@ Each class of the input checks has a test; the cases run the command in this pro
 (``cli.main``), which is what ``fenics-triad`` runs.
 """
 
+import dataclasses
 import fcntl
 import json
 import math
@@ -23,7 +24,7 @@ import pytest
 from fenics_triad import cli
 from fenics_triad.errors import InputError
 from fenics_triad.gaptest.output import non_finite, strict_json
-from fenics_triad.gaptest.scene import DEFAULTS, SCHEMA, load_scene, validate_scene
+from fenics_triad.gaptest.scene import DEFAULTS, SCHEMA, Scene, load_scene, validate_scene
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "demos" / "gap_test_quick.toml"
@@ -100,14 +101,13 @@ def test_gmsh_runs_no_option_script_beside_a_mesh(tmp_path):
     from fenics_triad.gaptest.mesh import build_gap_test_model
 
     gmsh.initialize()
-    g, m = scene["geometry"], scene["mesh"]
-    build_gap_test_model(g["width"], g["height"], g["notch_length"], g["notch_width"],
-                         m["far_size"], m["band_size"], m["band_height"])
+    g, m = scene.geometry, scene.mesh
+    build_gap_test_model(g.width, g.height, g.notch_length, g.notch_width,
+                         m.far_size, m.band_size, m.band_height)
     gmsh.write(str(mesh))
     gmsh.finalize()
     Path(str(mesh) + ".opt").write_text(f'System "touch {marker}";\n')
-    scene["mesh"]["file"] = str(mesh)
-    msh, facets = gap_test_mesh(scene, MPI.COMM_SELF)
+    msh, facets = gap_test_mesh(scene.updated({"mesh.file": str(mesh)}), MPI.COMM_SELF)
     assert msh.topology.index_map(2).size_global > 100 and facets.find(2).size > 0
     assert not marker.exists()
 
@@ -196,7 +196,25 @@ def test_the_schema_covers_every_key():
             assert k.check(f"{section}.{key}", k.default, "x") == k.default
             if isinstance(k.default, int | float) and not isinstance(k.default, bool):
                 assert k.choices or k.low is not None, f"{section}.{key} has no range"
-    assert validate_scene({}) == {**DEFAULTS}
+    assert validate_scene({}).sections() == DEFAULTS
+    assert validate_scene({}) == Scene()
+
+
+def test_an_updated_scene_is_checked_again_and_leaves_the_original():
+    """Scene.updated gives a changed copy, refused by key as a file's value would be."""
+    scene = load_scene(QUICK)
+    wider = scene.updated({"geometry.width": 0.06, "loading.sigma_xx": 384e3})
+    assert (wider.geometry.width, wider.loading.sigma_xx) == (0.06, 384e3)
+    assert scene.geometry.width == 0.05 and wider.source == scene.source
+    assert wider.mesh == scene.mesh
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        scene.geometry.width = 0.06
+    for bad, key in (({"geometry.width": "wide"}, "geometry.width"),
+                     ({"geometry.notch_length": 0.06}, "geometry.notch_length"),
+                     ({"geometry.span": 1.0}, "geometry.span")):
+        with pytest.raises(InputError) as e:
+            scene.updated(bad)
+        assert e.value.key == key
 
 
 # -- the output directory --------------------------------------------------------------

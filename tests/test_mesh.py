@@ -34,12 +34,12 @@ def _integral(form):
 
 def test_areas_and_boundary_lengths(specimen):
     scene, msh, facets = specimen
-    g = scene["geometry"]
-    W, L, c0, wn = g["width"], g["height"], g["notch_length"], g["notch_width"]
+    g = scene.geometry
+    W, L, c0, wn = g.width, g.height, g.notch_length, g.notch_width
     one = fem.Constant(msh, compat.ScalarType(1.0))
     ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
     assert _integral(one * ufl.dx(domain=msh)) == pytest.approx(W * L - c0 * wn, rel=1e-12)
-    clipped = g["clip_extent"] * L - g["clip_gap"]  # per side
+    clipped = g.clip_extent * L - g.clip_gap  # per side
     for tag, length in ((BOTTOM, W), (TOP, W), (LEFT, clipped), (RIGHT, clipped),
                         (SIDE_FREE, 2 * (L - clipped)), (NOTCH, 2 * (c0 + wn))):
         assert _integral(one * ds(tag)) == pytest.approx(length, rel=1e-12), tag
@@ -50,9 +50,9 @@ def test_crack_row_is_one_structured_row_of_band_size(specimen):
     row of height s (right triangles with legs s and a, the cell length along the
     crack), across the whole ligament."""
     scene, msh, _ = specimen
-    s, W = scene["mesh"]["band_size"], scene["geometry"]["width"]
-    a = scene["mesh"]["band_cell_length"] or s
-    x0 = scene["geometry"]["notch_length"] / 2 + s  # where the structured ligament starts
+    s, W = scene.mesh.band_size, scene.geometry.width
+    a = scene.mesh.band_cell_length or s
+    x0 = scene.geometry.notch_length / 2 + s  # where the structured ligament starts
     n = msh.topology.index_map(2).size_local
     nodes = compat.cell_nodes(msh)[:n]
     centre = nodes.mean(axis=1)
@@ -66,13 +66,13 @@ def test_crack_row_is_one_structured_row_of_band_size(specimen):
 
 def test_band_ratio_is_the_row_height_over_h_ref(specimen):
     scene, msh, _ = specimen
-    s, h_ref = scene["mesh"]["band_size"], scene["geometry"]["stitch_width"]
+    s, h_ref = scene.mesh.band_size, scene.geometry.stitch_width
     r, h_band = crack_band_ratio(msh, h_ref, normal_axis=1)
     n = msh.topology.index_map(2).size_local
     centre = compat.cell_nodes(msh)[:n].mean(axis=1)
     row = np.abs(centre[:, 1]) < s / 2
     values = r.x.array[compat.cell_dofs(r.function_space)[:n, 0]]
-    assert np.allclose(values[row & (np.abs(centre[:, 0]) > 0.5 * scene["geometry"]["notch_length"]
+    assert np.allclose(values[row & (np.abs(centre[:, 0]) > 0.5 * scene.geometry.notch_length
                                      + s)], s / h_ref, rtol=1e-9)
     assert np.all(values <= 1.0) and h_band > s  # far cells exceed h_ref and are capped
 
@@ -82,10 +82,10 @@ def test_notch_size_sets_the_cells_along_the_slot(notch_size):
     """The slot's faces (2 (C0 + w_n) long) are cut into facets of about notch_size."""
     scene = validate_scene({**SCENE, "mesh": {**SCENE["mesh"], "notch_size": notch_size}})
     msh, facets = gap_test_mesh(scene)
-    g = scene["geometry"]
+    g = scene.geometry
     n = MPI.COMM_WORLD.allreduce(int(np.sum(facets.values[facets.indices < msh.topology.index_map(
         1).size_local] == NOTCH)), op=MPI.SUM)
-    expected = 2 * (g["notch_length"] + g["notch_width"]) / notch_size
+    expected = 2 * (g.notch_length + g.notch_width) / notch_size
     assert n == pytest.approx(expected, rel=0.1)  # a corner may take a facet more or less
 
 

@@ -415,6 +415,13 @@ class _ScriptedSolver:
     def opening(self):
         return 0.0
 
+    def state(self):
+        return self.p.w.x.array.copy(), self.lam
+
+    def set_state(self, w, lam):
+        self.p.w.x.array[:] = w
+        self.lam = lam
+
 
 def _ScriptedProblem():
     return SimpleNamespace(scheme="implicit", has_history=True, release_form=object(),
@@ -651,8 +658,8 @@ def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     assert np.diff(lam[i_peak:]).min() < 0  # a snap-back, traced
     left = np.array([float(r["crack_left_m"]) for r in rows])
     right = np.array([float(r["crack_right_m"]) for r in rows])
-    band = load_scene(QUICK)["mesh"]["band_size"]
-    ligament = 0.025 - load_scene(QUICK)["geometry"]["notch_length"] / 2
+    band = load_scene(QUICK).mesh.band_size
+    ligament = 0.025 - load_scene(QUICK).geometry.notch_length / 2
     assert min(left[-1], right[-1]) > 0.5 * ligament
     growing = np.maximum(left, right) <= 2 / 3 * ligament
     assert np.abs(left - right)[growing].max() <= 2 * band + 1e-12
@@ -742,12 +749,12 @@ def test_the_controlled_release_is_measured_in_its_region(region):
     row = gap_test.problem.release_region
     area = gap_test.comm.allreduce(fem.assemble_scalar(compat.form(row * gap_test.problem.dx)),
                              op=MPI.SUM)
-    g, m = scene["geometry"], scene["mesh"]
-    W, s = g["width"], m["band_size"]
+    g, m = scene.geometry, scene.mesh
+    W, s = g.width, m.band_size
     if region == "band":
-        assert area == pytest.approx(W * m["band_height"] - g["notch_length"]
-                                     * g["notch_width"], rel=1e-9)
+        assert area == pytest.approx(W * m.band_height - g.notch_length
+                                     * g.notch_width, rel=1e-9)
     else:  # the structured ligaments start one cell beyond the notch tips
-        ligaments = 2 * (W / 2 - g["notch_length"] / 2 - s) * s
+        ligaments = 2 * (W / 2 - g.notch_length / 2 - s) * s
         assert ligaments * (1 - 1e-9) <= area <= W * s
     assert set(np.unique(row.x.array)) <= {0.0, 1.0}

@@ -120,9 +120,11 @@ class DissipationPath:
                     trail_lams=[t[1] for t in self._trail])
 
     def trail_arrays(self) -> dict:
+        """The last dissipation steps' unknowns, for a checkpoint (see :meth:`restore`)."""
         return {f"trail{k}": t[0] for k, t in enumerate(self._trail)}
 
     def restore(self, state: dict, arrays: dict) -> None:
+        """Take up the controller's state and trail as a checkpoint kept them."""
         self.mode, self.sizes = state["mode"], dict(state["sizes"])
         self.last_opening, self._travel = state["last_opening"], list(state["travel"])
         self._trail = [(np.asarray(arrays[f"trail{k}"]), lam, size) for k, (lam, size)
@@ -141,7 +143,7 @@ class DissipationPath:
         ``min_step``, or opening and dissipation control handing over to each other more
         than three times."""
         problem, solver, st = self.problem, self.solver, self.settings
-        w_n, lam_n, c_n = problem.w.x.array.copy(), solver.lam, solver.opening()
+        (w_n, lam_n), c_n = solver.state(), solver.opening()
         cuts, spent, perturbed, handovers, held = 0, 0, False, 0, False
         jump_tried = False
         while True:
@@ -165,8 +167,7 @@ class DissipationPath:
                 problem.update()
                 res.iterations = spent
                 return StepOutcome(mode, size, res, cuts, released)
-            problem.w.x.array[:] = w_n
-            solver.lam = lam_n
+            solver.set_state(w_n, lam_n)
             if not hold and problem.has_history and not refused:
                 # Newton did not converge: again at the same size, the points that cycle
                 # held (HistoryBounds), and so for the rest of the step
@@ -220,8 +221,7 @@ class DissipationPath:
         resolves, which the caller books as an unstable jump (what it releases is
         dissipated). None if a pass fails."""
         problem, solver = self.problem, self.solver
-        problem.w.x.array[:] = w_n
-        solver.lam = lam_n
+        solver.set_state(w_n, lam_n)
         history = problem.kappa_old.x.array.copy()
         omega = start = problem.damage_values(history)
         for _ in range(passes):
@@ -229,8 +229,7 @@ class DissipationPath:
                           history=history)
             spent += res.iterations
             if not res.converged:
-                problem.w.x.array[:] = w_n
-                solver.lam = lam_n
+                solver.set_state(w_n, lam_n)
                 return None
             history = np.maximum(history, problem.drive_values())
             new = problem.damage_values(history)
@@ -242,12 +241,10 @@ class DissipationPath:
         grown = problem.mesh.comm.allreduce(float(np.abs(omega - start).max(initial=0.0)),
                                             op=MPI.MAX)
         if grown <= tolerance:  # nothing snaps here: the passes cannot take the path on
-            problem.w.x.array[:] = w_n
-            solver.lam = lam_n
+            solver.set_state(w_n, lam_n)
             return None
         # the state is in equilibrium with the last pass's history, which is committed
-        problem.kappa_lower.x.array[:] = history
-        problem.kappa_upper.x.array[:] = history
+        problem.fix_history(history)
         problem.update()
         res.iterations = spent
         log.warning("an unstable jump at grip %.4g m (%d passes)", lam_n, _ + 1)
@@ -292,11 +289,9 @@ class DissipationPath:
             return
         (w1, lam1, size1), (w0, lam0, _) = self._trail[-1], self._trail[-2]
         ratio = size / size1
-        self.problem.w.x.array[:] = w1 + ratio * (w1 - w0)
-        self.solver.lam = lam1 + ratio * (lam1 - lam0)
+        self.solver.set_state(w1 + ratio * (w1 - w0), lam1 + ratio * (lam1 - lam0))
         if not self.problem.min_jacobian() > 0:
-            self.problem.w.x.array[:] = w_n
-            self.solver.lam = lam_n
+            self.solver.set_state(w_n, lam_n)
 
     def accepted(self, outcome: StepOutcome, opening_increment: float) -> None:
         """After the caller committed the step: the next step's control and size."""
@@ -310,8 +305,7 @@ class DissipationPath:
             self._trail.clear()
             return
         if mode == "dissipation":
-            self._trail = (self._trail + [(self.problem.w.x.array.copy(), self.solver.lam,
-                                           outcome.size)])[-2:]
+            self._trail = (self._trail + [(*self.solver.state(), outcome.size)])[-2:]
             if opening_increment > 0:
                 self.last_opening = opening_increment
             factor = min(max(0.5 ** ((n - st.target_iterations) / 4), st.cut), st.growth)

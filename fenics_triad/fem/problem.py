@@ -404,6 +404,25 @@ class TriadProblem:
             if values is not None:
                 getattr(self, name).x.array[:] = values
 
+    def unknowns_array(self) -> np.ndarray:
+        """A copy of the unknowns' local values (ghosts included)."""
+        return self.w.x.array.copy()
+
+    def set_unknowns(self, values: np.ndarray) -> None:
+        """Set the unknowns' local values (ghosts included), as :meth:`unknowns_array`."""
+        self.w.x.array[:] = values
+
+    def set_grip(self, dofs: np.ndarray) -> None:
+        """The grip's unit field g: 1 at these (local) dofs, 0 elsewhere."""
+        self.g.x.array[:] = 0.0
+        self.g.x.array[dofs] = 1.0
+
+    def fix_history(self, history: np.ndarray) -> None:
+        """The forms' history is exactly this array, whatever the drive (scheme
+        "implicit": both bounds at it)."""
+        self.kappa_lower.x.array[:] = history
+        self.kappa_upper.x.array[:] = history
+
     @contextlib.contextmanager
     def temporarily(self, **arrays):
         """Within the block the state arrays given hold these values (None: unchanged);
@@ -419,6 +438,7 @@ class TriadProblem:
     # -- history ---------------------------------------------------------------------
     @property
     def has_history(self) -> bool:
+        """Whether the model has damage history (no history: an elastic scene)."""
         return self.model.n_history > 0
 
     def _cells(self):

@@ -61,6 +61,7 @@ LU_SOLVERS = ("mumps", "petsc")
 
 @dataclasses.dataclass
 class NewtonResult:
+    """The outcome of one Newton solve: converged or not, its iterations, residual and reason."""
     converged: bool
     iterations: int
     residual: float
@@ -83,6 +84,8 @@ class CriticalMode:
     point: list
 
     def describe(self) -> str:
+        """One line for the log: the eigenvalue nearest zero, where its mode lives and in
+        which fields."""
         field = max(self.shares, key=self.shares.get)
         where = ", ".join(f"{1e3 * c:.2f}" for c in self.point[:2])
         return (f"the tangent's eigenvalue nearest zero is {self.ratio:.2g} (scaled by its "
@@ -160,10 +163,10 @@ class HistoryBounds:
         changed = p.mesh.comm.allreduce(bool(cycling.any()), op=MPI.LOR)
         if changed:
             # where thousands of components turn on round-off, following lets them soften
-            # backwards and Newton cycles at any step size (the reference scene at
-            # 872 kPa); holding them (the secant tangent) breaks the cycle, and the rounds
-            # after convergence let those whose drive grows load. Under opening control
-            # holding first stalls the elastic loading's first damage (DissipationPath)
+            # backwards and Newton cycles at any step size; holding them (the secant
+            # tangent) breaks the cycle, and the rounds after convergence let those whose
+            # drive grows load. Under opening control holding first stalls the elastic
+            # loading's first damage (DissipationPath)
             (p.hold_history if self.hold else p.follow_history)(cycling)
         return changed
 
@@ -234,8 +237,7 @@ class BorderedNewton:
         self.max_flips, self.history_tolerance = max_flips, history_tolerance
         self.accept_mismatch, self.max_rounds = accept_mismatch, max_rounds
         self.lam = 0.0
-        problem.g.x.array[:] = 0.0
-        problem.g.x.array[grip_dofs] = 1.0
+        problem.set_grip(grip_dofs)
         self.grip_dofs = grip_dofs
         self.c = constraint
         self.A = fem_petsc.create_matrix(problem.jacobian)
@@ -261,6 +263,15 @@ class BorderedNewton:
     # -- assembled quantities --------------------------------------------------------
     def _assemble_residual(self) -> None:
         self.p.assemble_residual(self.b)
+
+    def state(self) -> tuple[np.ndarray, float]:
+        """(a copy of the unknowns, the grip's displacement lambda)."""
+        return self.p.unknowns_array(), self.lam
+
+    def set_state(self, w: np.ndarray, lam: float) -> None:
+        """Set the unknowns and lambda, as :meth:`state` gave them."""
+        self.p.set_unknowns(w)
+        self.lam = lam
 
     def reaction(self) -> float:
         """Force on the moving grip per unit thickness: the residual's action on g."""
@@ -347,8 +358,7 @@ class BorderedNewton:
         if implicit and history is not None:
             # every cell active: the forms' history is not kappa_n anywhere
             self.p.set_active_cells(np.ones_like(self.p.active_cells()))
-            self.p.kappa_lower.x.array[:] = history
-            self.p.kappa_upper.x.array[:] = history
+            self.p.fix_history(history)
             bounds = None
         iterations, rounds, wakes = 0, 0, 0
         while True:
@@ -562,7 +572,7 @@ class BorderedNewton:
     def _factorise(self) -> bool:
         self.A.zeroEntries()
         # assembled without the conditions, K g (the grip's columns) is one product away;
-        # a separate form for it was a sixth of the cold JIT
+        # a separate form for it would be a compile of its own
         fem_petsc.assemble_matrix(self.A, self.p.jacobian)
         self.A.assemble()
         self.A.mult(self.gvec, self.bg)

@@ -125,59 +125,59 @@ class Strip:
         ``dissipated``, the trapezoid of the releases at both ends (the bookkeeping of
         the gap test).
         """
-        p, s = self.problem, self.solver
+        problem, solver = self.problem, self.solver
         out = StripPath([], [], [], [], True)
         prev = None
         W = D = 0.0
-        stored = p.stored_energy()
+        stored = problem.stored_energy()
         for k, t in enumerate(targets):
             if mode == "dissipation":
-                w_n = p.w.x.array.copy()
-                lam0, P_start = s.lam, s.reaction()
-                res = s.solve(t, mode, hold=True)  # as DissipationPath does
+                w_n = problem.unknowns_array()
+                lam0, P_start = solver.lam, solver.reaction()
+                res = solver.solve(t, mode, hold=True)  # as DissipationPath does
                 if not res.converged:
                     out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
                     break
-                out.released.append(s.released())
-                p.update()
-                W += 0.5 * (P_start + s.reaction()) * (s.lam - lam0)
+                out.released.append(solver.released())
+                problem.update()
+                W += 0.5 * (P_start + solver.reaction()) * (solver.lam - lam0)
                 D += 0.5 * (self._release_at(w_n) + self._release_at(None))
-                p.advance()
-                stored = p.stored_energy()
+                problem.advance()
+                stored = problem.stored_energy()
                 self._record(out, res, W, stored, D)
                 continue
             dt = t - (targets[k - 1] if k else 0.0)
-            p.extrapolate(0.0 if prev in (None, 0.0) else dt / prev)
-            lam0, P_start, stored_start = s.lam, s.reaction(), p.stored_energy()
-            res = s.solve(t, mode)
+            problem.extrapolate(0.0 if prev in (None, 0.0) else dt / prev)
+            lam0, P_start, stored_start = solver.lam, solver.reaction(), problem.stored_energy()
+            res = solver.solve(t, mode)
             if not res.converged:
                 out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
                 break
-            p.update()
-            if p.scheme == "staggered":
+            problem.update()
+            if problem.scheme == "staggered":
 
                 def correct():
                     # a pass: the damage jumps at fixed displacement, then a leg at fixed
                     # damage (its work is booked at the next pass or after the step)
                     nonlocal W, D, lam0, P_start
-                    W += 0.5 * (P_start + s.reaction()) * (s.lam - lam0)
-                    before = p.stored_energy()
-                    p.correct()
-                    D += before - p.stored_energy()
-                    lam0, P_start = s.lam, s.reaction()
+                    W += 0.5 * (P_start + solver.reaction()) * (solver.lam - lam0)
+                    before = problem.stored_energy()
+                    problem.correct()
+                    D += before - problem.stored_energy()
+                    lam0, P_start = solver.lam, solver.reaction()
 
-                res, err, _ = s.stagger(t, mode, stagger_tolerance, max_staggers, res,
-                                        p.implex_error(), correct)
+                res, err, _ = solver.stagger(t, mode, stagger_tolerance, max_staggers, res,
+                                             problem.implex_error(), correct)
                 if res.converged and err > stagger_tolerance:
                     res.converged, res.reason = False, "staggered passes do not settle"
             if not res.converged:
                 out.converged, out.reason = False, f"step {k + 1}: {res.reason}"
                 break
-            P_eq, stored_eq = s.reaction(), p.stored_energy()
-            p.advance()
-            W += 0.5 * (P_start + P_eq) * (s.lam - lam0)
+            P_eq, stored_eq = solver.reaction(), problem.stored_energy()
+            problem.advance()
+            W += 0.5 * (P_start + P_eq) * (solver.lam - lam0)
             # dissipation: the damage updates at fixed displacement, before and after
-            stored_after = p.stored_energy()
+            stored_after = problem.stored_energy()
             D += (stored - stored_start) + (stored_eq - stored_after)
             stored = stored_after
             prev = dt
@@ -185,10 +185,10 @@ class Strip:
         return out
 
     def _record(self, out: StripPath, res, W, stored, D) -> None:
-        s = self.solver
-        out.displacement.append(s.lam)
-        out.force.append(s.reaction())
-        out.opening.append(s.opening())
+        solver = self.solver
+        out.displacement.append(solver.lam)
+        out.force.append(solver.reaction())
+        out.opening.append(solver.opening())
         out.iterations.append(res.iterations)
         out.external_work.append(W)
         out.stored_energy.append(stored)
@@ -196,15 +196,11 @@ class Strip:
 
     def _release_at(self, w) -> float:
         """psi(w, kappa_n) - psi(w, kappa_new) (w None: the current state), implicit."""
-        p = self.problem
-        keep_w, keep_k = p.w.x.array.copy(), p.kappa_trial.x.array.copy()
-        if w is not None:
-            p.w.x.array[:] = w
-        p.kappa_trial.x.array[:] = p.kappa_old.x.array
-        before = p.stored_energy()
-        p.kappa_trial.x.array[:] = p.kappa_new
-        after = p.stored_energy()
-        p.w.x.array[:], p.kappa_trial.x.array[:] = keep_w, keep_k
+        problem = self.problem
+        with problem.temporarily(w=w, kappa_trial=problem.kappa_old.x.array):
+            before = problem.stored_energy()
+        with problem.temporarily(w=w, kappa_trial=problem.kappa_new):
+            after = problem.stored_energy()
         return before - after
 
     def destroy(self):

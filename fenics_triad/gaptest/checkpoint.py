@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import InputError
 from .record import EnergyBook, RunState
-from .scene import DEFAULTS
+from .scene import Scene
 
 __all__ = ["read", "restore", "write", "write_scene"]
 
@@ -28,12 +28,16 @@ def _dir(out: Path) -> Path:
     return Path(out) / "checkpoint"
 
 
-def _comparable(scene: dict) -> dict:
-    return json.loads(json.dumps({k: v for k, v in scene.items()
-                                  if k not in _FREE and k != "source"}, default=str))
+def _comparable(scene: Scene) -> dict:
+    """The scene as JSON data, without the sections a restart may change."""
+    data = {k: v for k, v in scene.sections().items() if k not in _FREE}
+    if scene.parameters is not None:
+        data["parameters"] = scene.parameters
+    return json.loads(json.dumps(data, default=str))
 
 
-def write_scene(out: Path, scene: dict, comm) -> None:
+def write_scene(out: Path, scene: Scene, comm) -> None:
+    """Keep the scene's keys a restart must match in DIR/checkpoint/scene.json (rank 0)."""
     if comm.rank == 0:
         _dir(out).mkdir(exist_ok=True)
         (_dir(out) / "scene.json").write_text(json.dumps(_comparable(scene), indent=1))
@@ -75,7 +79,7 @@ def _collective(comm, error: InputError | None) -> None:
         raise InputError(*first)
 
 
-def read(out: Path, scene: dict, comm) -> dict:
+def read(out: Path, scene: Scene, comm) -> dict:
     """Load this rank's checkpoint or raise InputError (on every rank) naming what does
     not fit."""
     d, data, error = _dir(out), None, None
@@ -111,7 +115,7 @@ def _differences(saved: dict, scene: dict) -> list[str]:
     """The keys in which a saved scene and this one differ. A key that the saved scene
     lacks (written by a version before the key existed) counts as its default: that
     version behaved as the default does."""
-    defaults = _comparable(DEFAULTS)
+    defaults = _comparable(Scene())
     diff = []
     for section in sorted(set(saved) | set(scene)):
         old, new = saved.get(section), scene.get(section)
@@ -129,7 +133,7 @@ def _differences(saved: dict, scene: dict) -> list[str]:
 def restore(data: dict, gap_test, run) -> None:
     """Set the problem, the grip, the side load and the run from a checkpoint read by
     :func:`read` (InputError on every rank if it does not fit this mesh partition)."""
-    p, s = gap_test.problem, gap_test.solver
+    problem, solver = gap_test.problem, gap_test.solver
     # the same cells in the same local order on every rank (equal sizes alone would let
     # another partition through)
     here = _midpoints(gap_test)
@@ -137,13 +141,13 @@ def restore(data: dict, gap_test, run) -> None:
     if saved_here is None and gap_test.comm.size == 1:  # written before midpoints were kept
         saved_here = here
     same = (saved_here is not None and saved_here.shape == here.shape
-            and data["w"].shape == p.w.x.array.shape
+            and data["w"].shape == problem.w.x.array.shape
             and np.allclose(saved_here, here, rtol=0.0, atol=1e-12))  # m
     _collective(gap_test.comm, None if same else InputError(
         "--restart", f"the checkpoint's mesh partition differs on rank {gap_test.comm.rank}",
         None))
     run.restore(json.loads(str(data["meta"])),
                 {k: v for k, v in data.items() if k.startswith(("saved_", "cells_"))})
-    p.set_state_arrays({k: data[k] for k in p.state_arrays()})
-    s.lam = float(data["lam"])
+    problem.set_state_arrays({k: data[k] for k in problem.state_arrays()})
+    solver.lam = float(data["lam"])
     gap_test.sigma_scale.value = float(data["sigma_scale"])

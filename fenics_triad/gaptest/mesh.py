@@ -21,6 +21,7 @@ from mpi4py import MPI
 
 from .. import compat
 from ..errors import InputError
+from .scene import Scene
 
 __all__ = ["BOTTOM", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "band_levels",
            "build_gap_test_model", "check_mesh_file", "gap_test_mesh"]
@@ -143,36 +144,36 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
     gmsh.model.mesh.generate(2)
 
 
-def gap_test_mesh(scene: dict, comm=MPI.COMM_WORLD):
+def gap_test_mesh(scene: Scene, comm=MPI.COMM_WORLD):
     """Return (mesh, facet_tags) of the scene's specimen: generated, or read from mesh.file."""
     with compat.sigint_kept():  # gmsh's SIGINT handler, on every rank
         return _gap_test_mesh(scene, comm)
 
 
-def _gap_test_mesh(scene: dict, comm):
+def _gap_test_mesh(scene: Scene, comm):
     import gmsh
 
-    g, m = scene["geometry"], scene["mesh"]
+    g, m = scene.geometry, scene.mesh
     rank = 0
     if comm.rank == rank:
         gmsh.initialize()
         gmsh.option.setNumber("General.Terminal", 0)
         error = None
-        if m["file"]:
+        if m.file:
             error = _mesh_file_error(scene)
         else:
-            build_gap_test_model(g["width"], g["height"], g["notch_length"], g["notch_width"],
-                                 m["far_size"], m["band_size"], m["band_height"],
-                                 g["clip_extent"], g["clip_gap"], m["band_cell_length"],
-                                 m["notch_size"])
+            build_gap_test_model(g.width, g.height, g.notch_length, g.notch_width,
+                                 m.far_size, m.band_size, m.band_height,
+                                 g.clip_extent, g.clip_gap, m.band_cell_length,
+                                 m.notch_size)
     else:
         error = None
     error = comm.bcast(error, root=rank)
     if error:
         if comm.rank == rank:
             gmsh.finalize()
-        raise InputError("mesh.file", f"cannot use mesh {m['file']}: {error}",
-                         scene.get("source"))
+        raise InputError("mesh.file", f"cannot use mesh {m.file}: {error}",
+                         scene.source)
     msh, _, facets = compat.model_to_mesh(gmsh.model if comm.rank == rank else None, comm,
                                           rank, gdim=2)
     if comm.rank == rank:
@@ -180,10 +181,10 @@ def _gap_test_mesh(scene: dict, comm):
     return msh, facets
 
 
-def _mesh_file_error(scene: dict) -> str | None:
+def _mesh_file_error(scene: Scene) -> str | None:
     """Load the scene's mesh.file into gmsh (initialised); what is wrong with it, or None."""
     try:
-        _open_mesh_file(scene["mesh"]["file"], scene)
+        _open_mesh_file(scene.mesh.file, scene)
     except InputError as ex:
         return ex.expected
     except Exception as ex:  # gmsh raises plain Exception on unreadable files
@@ -195,7 +196,7 @@ def _mesh_file_error(scene: dict) -> str | None:
 MSH_HEADER = b"$MeshFormat"
 
 
-def _open_mesh_file(name: str, scene: dict) -> None:
+def _open_mesh_file(name: str, scene: Scene) -> None:
     """Load a user's mesh into gmsh: a ``.msh`` file (mesh data only, decided by extension
     and by content) with the physical groups of a generated mesh, or InputError.
 
@@ -222,7 +223,7 @@ def _open_mesh_file(name: str, scene: dict) -> None:
         raise InputError("mesh.file", "no 2D cells")
     groups = {dim: {tag for _, tag in gmsh.model.getPhysicalGroups(dim)} for dim in (1, 2)}
     needed = {BOTTOM: "BOTTOM (grip)", TOP: "TOP (grip)"}
-    if scene["loading"]["sigma_xx"]:
+    if scene.loading.sigma_xx:
         needed.update({LEFT: "LEFT (clips)", RIGHT: "RIGHT (clips)"})
     missing = [f"{tag} {what}" for tag, what in needed.items() if tag not in groups[1]]
     if not groups[2]:
@@ -231,12 +232,12 @@ def _open_mesh_file(name: str, scene: dict) -> None:
         raise InputError("mesh.file", "missing physical groups: " + ", ".join(missing))
 
 
-def check_mesh_file(scene: dict) -> None:
+def check_mesh_file(scene: Scene) -> None:
     """Open the scene's mesh.file as :func:`gap_test_mesh` would, check it and close it
     (this process only), or raise InputError naming it."""
     import gmsh
 
-    m = scene["mesh"]
+    m = scene.mesh
     with compat.sigint_kept():
         gmsh.initialize()
         gmsh.option.setNumber("General.Terminal", 0)
@@ -245,5 +246,5 @@ def check_mesh_file(scene: dict) -> None:
         finally:
             gmsh.finalize()
     if error:
-        raise InputError("mesh.file", f"cannot use mesh {m['file']}: {error}",
-                         scene.get("source"))
+        raise InputError("mesh.file", f"cannot use mesh {m.file}: {error}",
+                         scene.source)

@@ -1,12 +1,15 @@
-"""Scene files: the gap test (or a strip) as TOML data, SI units, validated.
+"""Scene files: the gap test as TOML data, SI units, validated into a typed value.
 
-Every key has a default (``DEFAULTS``); those the paper's text does not give are
+A scene is a frozen :class:`Scene` of six frozen sections (:class:`Geometry`,
+:class:`MeshSettings`, :class:`Loading`, :class:`ModelSettings`, :class:`SolverSettings`,
+:class:`OutputSettings`), one per table of the file. Each field's metadata holds its
+:class:`Key` (default, unit, admissible values, meaning); :data:`SCHEMA`, the checks and
+the reference table are built from those fields. Keys the paper's text does not give are
 listed in ``ASSUMED``. A scene is data only: nothing in it is evaluated.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import tomllib
@@ -16,8 +19,9 @@ from typing import Any
 from ..datafile import describe, parse_toml
 from ..errors import InputError
 
-__all__ = ["ASSUMED", "DEFAULTS", "SCHEMA", "Key", "apply_override", "estimated_cells",
-           "load_scene", "reference_markdown",
+__all__ = ["ASSUMED", "DEFAULTS", "SCHEMA", "SECTIONS", "Geometry", "Key", "Loading",
+           "MeshSettings", "ModelSettings", "OutputSettings", "Scene", "SolverSettings",
+           "apply_override", "estimated_cells", "load_scene", "reference_markdown",
            "validate_scene"]
 
 @dataclasses.dataclass(frozen=True)
@@ -38,6 +42,7 @@ class Key:
     choices: tuple = ()
 
     def admissible(self) -> str:
+        """The admissible values as text: the choices, or the interval with its open ends."""
         if self.choices:
             return " \\| ".join(f'"{c}"' if isinstance(c, str) else str(c)
                                 for c in self.choices)
@@ -87,135 +92,210 @@ class Key:
 _TYPE_NAMES = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}
 
 
+def _field(key: Key):
+    """A scene dataclass field: its default and, in its metadata, its :class:`Key`."""
+    return dataclasses.field(default=key.default, metadata={"key": key})
+
+
+def _key(default, unit, meaning, low=None, high=None, low_open=False, high_open=False,
+         choices=()):
+    return _field(Key(default, unit, meaning, low, high, low_open, high_open, choices))
+
+
 def _len(default, meaning, low=0.0, high=10.0, low_open=True):  # a length in m
-    return Key(default, "m", meaning, low, high, low_open=low_open)
+    return _key(default, "m", meaning, low, high, low_open=low_open)
 
 
 def _frac(default, meaning, low=0.0, high=1.0, low_open=True, high_open=False):
-    return Key(default, "", meaning, low, high, low_open, high_open)
+    return _key(default, "", meaning, low, high, low_open, high_open)
 
 
 def _count(default, meaning, low=1, high=10**6):
-    return Key(default, "", meaning, low, high)
+    return _key(default, "", meaning, low, high)
 
 
 def _choice(default, meaning, *choices):
-    return Key(default, "", meaning, choices=choices)
+    return _key(default, "", meaning, choices=choices)
 
 
 def _flag(default, meaning):
-    return Key(default, "", meaning)
+    return _key(default, "", meaning)
 
+
+@dataclasses.dataclass(frozen=True)
+class Geometry:
+    """The specimen (m): its size, the notch C0 and the thickness H0 of G_f = W / (C0 H0)."""
+
+    width: float = _len(0.05, "specimen width (x)")
+    height: float = _len(0.05, "gauge height between the grips (y)")
+    thickness: float = _len(1.5e-3, "H0", high=1.0)
+    notch_length: float = _len(0.016, "C0 = four stitch widths")
+    notch_width: float = _len(0.5e-3, "slot cut by the blade", high=1.0)
+    stitch_width: float = _len(4.0e-3, "wale spacing (RVE width)", high=1.0)
+    stitch_height: float = _len(2.865e-3, "course spacing", high=1.0)
+    clip_extent: float = _frac(1.0, "clips end at \\|y\\| = clip_extent * height / 2")
+    clip_gap: float = _len(0.0, "side segment \\|y\\| < clip_gap / 2 left free (clips off "
+                           "the crack)", low_open=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshSettings:
+    """The mesh: generated (sizes in m) or read from a file."""
+
+    file: str = _key("", "", "a user mesh (gmsh .msh, data only, with the physical groups "
+                     "of a generated one); \"\" = generate")
+    far_size: float = _len(4.0e-3, "cell size away from the band")
+    band_size: float = _len(1.0e-3, "cell size in the band, = the height of its crack row")
+    band_height: float = _len(8.0e-3, "height of the refined band around y = 0")
+    band_cell_length: float = _len(0.0, "band cells' length along the crack; 0 = band_size",
+                                   low_open=False)
+    notch_size: float = _len(0.0, "cell size around the slot; 0 = the band cells' smaller "
+                             "side", low_open=False)
+    max_cells: int = _count(2_000_000, "refuse a mesh estimated to have more cells",
+                            high=10**8)
+
+
+@dataclasses.dataclass(frozen=True)
+class Loading:
+    """The loading: the sigma_xx ramp, then the grips opened."""
+
+    sigma_xx: float = _key(0.0, "Pa", "crack-parallel dead-load stress on the clip edges",
+                           -1e8, 1e8)
+    ramp_steps: int = _count(4, "load steps of the sigma_xx ramp (grips held)")
+    grip_x: str = _choice("clamped", "the grips' x constraint", "clamped", "sliding")
+    max_grip_travel: float = _len(0.04, "stop if separation is not reached before")
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelSettings:
+    """Which model: strain measure, thickness hypothesis, effects, crack band."""
+
+    parameters: str = _key("", "", "TOML parameter file; \"\" = Table I (or the "
+                           "[parameters] table)")
+    strain: str = _choice("hencky", "strain measure", "small", "green", "hencky")
+    thickness_strain: str = _choice("plane_stress", "the thickness strain's hypothesis: "
+                                    "T_33 = 0, H_33 = 0, or F_33 = 1 / det F_2D",
+                                    "plane_stress", "plane_strain", "incompressible")
+    dimension: int = _key(2, "", "2 = plane stress (3D solids: material point only, not "
+                          "yet here)", choices=(2, 3))
+    degree: int = _key(1, "", "Lagrange degree of u (e33 is DG of degree - 1)",
+                       choices=(1, 2))
+    quadrature_degree: int = _count(1, "dx rule; the history lives at its points", high=8)
+    matrix_damage: bool = _flag(True, "eqs. (13)-(15)")
+    yarn_axial_damage: bool = _flag(True, "eq. (19)")
+    yarn_transverse_damage: bool = _flag(True, "eqs. (17), (20)")
+    geometric_stage: bool = _flag(True, "eqs. (10)-(11)")
+    triad_count: int = _key(16, "", "16 (the paper), or fewer: neighbours merged by weight",
+                            choices=(16, 8, 4, 2, 1))
+    crack_band: bool = _flag(True, "scale the softening branches by h / h_ref")
+    h_ref: float = _len(0.0, "crack-band reference width; 0 = one stitch width", high=1.0,
+                        low_open=False)
+    band_energy: str = _choice("total", "the band keeps per crack area: each law's total "
+                               "or its post-onset part", "total", "post_onset")
+    band_axis: str = _choice("opening", "the band stretches each law along the opening or "
+                             "its strain", "opening", "strain")
+    band_start: str = _choice("peak", "each law's band branch from the crack-row point's "
+                              "peak or its onset", "peak", "onset")
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverSettings:
+    """Damage integration, path control and Newton's settings."""
+
+    scheme: str = _choice("staggered", "how damage is integrated", "staggered", "implex",
+                          "implicit")
+    control: str = _choice("crack_opening", "path control (dissipation: scheme implicit)",
+                           "crack_opening", "grip", "dissipation")
+    initial_step: float = _len(2.0e-5, "first step of the control variable (opening, or "
+                               "grip)", high=1.0)
+    min_step: float = _len(1.0e-9, "a step cut below it stops the run (exit 3)", high=1.0)
+    max_step: float = _len(2.0e-4, "largest step of the control variable", high=1.0)
+    release_step: float = _frac(0.3, "dissipation: largest step's release, of one crack-row "
+                                "cell's energy", high=10.0)
+    release_region: str = _choice("all", "dissipation: where the controlled release "
+                                  "is measured", "all", "band", "crack_row")
+    release_switch: float = _frac(1.0e-4, "dissipation control once a step releases this "
+                                  "of the ligament's", high_open=True)
+    target_iterations: int = _count(4, "dissipation: Newton iterations per step the step "
+                                    "size aims at", high=1000)
+    damage_tolerance: float = _frac(0.1, "step control: max \\|omega_step - "
+                                    "omega_predicted\\| target")
+    stagger_tolerance: float = _frac(1.0e-3, "staggered: passes until max \\|delta omega\\| "
+                                     "below this")
+    max_staggers: int = _count(30, "staggered: fixed-point passes per step before a cut")
+    linear_solver: str = _choice("mumps", "LU of the Newton steps: MUMPS, or PETSc's own "
+                                 "(one rank only)", "mumps", "petsc")
+    rtol: float = _frac(1.0e-6, "Newton: residual norm relative to the unconstrained one",
+                        high_open=True)
+    atol: float = _key(1.0e-10, "", "Newton: absolute residual norm", 0.0, 1e3, low_open=True)
+    max_iterations: int = _count(40, "Newton iterations per solve", high=10_000)
+    max_steps: int = _count(3000, "steps of the opening phase", high=10**7)
+    damage_cap: float = _frac(0.999999, "damage at most this: residual stiffness 1 - cap "
+                              "(Abaqus DMAX)", high_open=True)
+    stop_force_fraction: float = _frac(0.01, "separation: force below this fraction of "
+                                       "P_max", high_open=True)
+    tail_grip_fraction: float = _frac(0.2, "P/P_max under which stalled opening control "
+                                      "yields to grip", low_open=False, high_open=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputSettings:
+    """What is written besides curve.csv and summary.json."""
+
+    directory: str = _key("results", "", "(the command line's --out wins)")
+    fields: bool = _flag(True, "write fields.xdmf")
+    fields_every: int = _count(10, "steps between field frames (stages are always "
+                               "written)")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """One gap-test scene: a checked, immutable value of every key.
+
+    Build it with :func:`load_scene` (a file and ``--set`` overrides) or
+    :func:`validate_scene` (data); :meth:`updated` gives a changed copy, checked again.
+    ``parameters`` is the scene's own [parameters] table (raw; checked when the model is
+    built), ``source`` the file it came from.
+    """
+
+    geometry: Geometry = dataclasses.field(default_factory=Geometry)
+    mesh: MeshSettings = dataclasses.field(default_factory=MeshSettings)
+    loading: Loading = dataclasses.field(default_factory=Loading)
+    model: ModelSettings = dataclasses.field(default_factory=ModelSettings)
+    solver: SolverSettings = dataclasses.field(default_factory=SolverSettings)
+    output: OutputSettings = dataclasses.field(default_factory=OutputSettings)
+    parameters: dict | None = None
+    source: str | None = None
+
+    def sections(self) -> dict[str, dict[str, Any]]:
+        """The keys' values, section by section (``parameters`` and ``source`` left out)."""
+        return {sec: dataclasses.asdict(getattr(self, sec)) for sec in SECTIONS}
+
+    def updated(self, values: dict[str, Any]) -> Scene:
+        """A copy with ``{"section.key": value}`` changed, checked as a scene file's."""
+        data = self.sections()
+        for name, value in values.items():
+            section, _, key = name.partition(".")
+            if section not in data or key not in data[section]:
+                raise InputError(name, "unknown key", self.source)
+            data[section][key] = value
+        if self.parameters is not None:
+            data["parameters"] = self.parameters
+        return dataclasses.replace(validate_scene(data, self.source or "scene"),
+                                   source=self.source)
+
+
+#: The section classes, in the order of a scene file.
+SECTIONS: dict[str, type] = {f.name: f.default_factory for f in dataclasses.fields(Scene)
+                             if f.default_factory is not dataclasses.MISSING}
 
 #: Every scene key. A scene file may give any subset; the rest take these defaults.
 SCHEMA: dict[str, dict[str, Key]] = {
-    "geometry": {
-        "width": _len(0.05, "specimen width (x)"),
-        "height": _len(0.05, "gauge height between the grips (y)"),
-        "thickness": _len(1.5e-3, "H0", high=1.0),
-        "notch_length": _len(0.016, "C0 = four stitch widths"),
-        "notch_width": _len(0.5e-3, "slot cut by the blade", high=1.0),
-        "stitch_width": _len(4.0e-3, "wale spacing (RVE width)", high=1.0),
-        "stitch_height": _len(2.865e-3, "course spacing", high=1.0),
-        "clip_extent": _frac(1.0, "clips end at \\|y\\| = clip_extent * height / 2"),
-        "clip_gap": _len(0.0, "side segment \\|y\\| < clip_gap / 2 left free (clips off "
-                         "the crack)", low_open=False),
-    },
-    "mesh": {
-        "file": Key("", "", "a user mesh (gmsh .msh, data only, with the physical groups "
-                    "of a generated one); \"\" = generate"),
-        "far_size": _len(4.0e-3, "cell size away from the band"),
-        "band_size": _len(1.0e-3, "cell size in the band, = the height of its crack row"),
-        "band_height": _len(8.0e-3, "height of the refined band around y = 0"),
-        "band_cell_length": _len(0.0, "band cells' length along the crack; 0 = band_size",
-                                 low_open=False),
-        "notch_size": _len(0.0, "cell size around the slot; 0 = the band cells' smaller "
-                           "side", low_open=False),
-        "max_cells": _count(2_000_000, "refuse a mesh estimated to have more cells",
-                            high=10**8),
-    },
-    "loading": {
-        "sigma_xx": Key(0.0, "Pa", "crack-parallel dead-load stress on the clip edges",
-                        -1e8, 1e8),
-        "ramp_steps": _count(4, "load steps of the sigma_xx ramp (grips held)"),
-        "grip_x": _choice("clamped", "the grips' x constraint", "clamped", "sliding"),
-        "max_grip_travel": _len(0.04, "stop if separation is not reached before"),
-    },
-    "model": {
-        "parameters": Key("", "", "TOML parameter file; \"\" = Table I (or the "
-                          "[parameters] table)"),
-        "strain": _choice("hencky", "strain measure", "small", "green", "hencky"),
-        "thickness_strain": _choice("plane_stress", "the thickness strain's hypothesis: "
-                                    "T_33 = 0, H_33 = 0, or F_33 = 1 / det F_2D",
-                                    "plane_stress", "plane_strain", "incompressible"),
-        "dimension": Key(2, "", "2 = plane stress (3D solids: material point only, not "
-                         "yet here)", choices=(2, 3)),
-        "degree": Key(1, "", "Lagrange degree of u (e33 is DG of degree - 1)",
-                      choices=(1, 2)),
-        "quadrature_degree": _count(1, "dx rule; the history lives at its points", high=8),
-        "matrix_damage": _flag(True, "eqs. (13)-(15)"),
-        "yarn_axial_damage": _flag(True, "eq. (19)"),
-        "yarn_transverse_damage": _flag(True, "eqs. (17), (20)"),
-        "geometric_stage": _flag(True, "eqs. (10)-(11)"),
-        "triad_count": Key(16, "", "16 (the paper), or fewer: neighbours merged by weight",
-                           choices=(16, 8, 4, 2, 1)),
-        "crack_band": _flag(True, "scale the softening branches by h / h_ref"),
-        "h_ref": _len(0.0, "crack-band reference width; 0 = one stitch width", high=1.0,
-                      low_open=False),
-        "band_energy": _choice("total", "the band keeps per crack area: each law's total "
-                               "or its post-onset part", "total", "post_onset"),
-        "band_axis": _choice("opening", "the band stretches each law along the opening or "
-                             "its strain", "opening", "strain"),
-        "band_start": _choice("peak", "each law's band branch from the crack-row point's "
-                              "peak or its onset", "peak", "onset"),
-    },
-    "solver": {
-        "scheme": _choice("staggered", "how damage is integrated", "staggered", "implex",
-                          "implicit"),
-        "control": _choice("crack_opening", "path control (dissipation: scheme implicit)",
-                           "crack_opening", "grip", "dissipation"),
-        "initial_step": _len(2.0e-5, "first step of the control variable (opening, or "
-                             "grip)", high=1.0),
-        "min_step": _len(1.0e-9, "a step cut below it stops the run (exit 3)", high=1.0),
-        "max_step": _len(2.0e-4, "largest step of the control variable", high=1.0),
-        "release_step": _frac(0.3, "dissipation: largest step's release, of one crack-row "
-                              "cell's energy", high=10.0),
-        "release_region": _choice("all", "dissipation: where the controlled release "
-                                  "is measured", "all", "band", "crack_row"),
-        "release_switch": _frac(1.0e-4, "dissipation control once a step releases this "
-                                "of the ligament's", high_open=True),
-        "target_iterations": _count(4, "dissipation: Newton iterations per step the step "
-                                    "size aims at", high=1000),
-        "damage_tolerance": _frac(0.1, "step control: max \\|omega_step - "
-                                  "omega_predicted\\| target"),
-        "stagger_tolerance": _frac(1.0e-3, "staggered: passes until max \\|delta omega\\| "
-                                   "below this"),
-        "max_staggers": _count(30, "staggered: fixed-point passes per step before a cut"),
-        "linear_solver": _choice("mumps", "LU of the Newton steps: MUMPS, or PETSc's own "
-                                 "(one rank only)", "mumps", "petsc"),
-        "rtol": _frac(1.0e-6, "Newton: residual norm relative to the unconstrained one",
-                      high_open=True),
-        "atol": Key(1.0e-10, "", "Newton: absolute residual norm", 0.0, 1e3, low_open=True),
-        "max_iterations": _count(40, "Newton iterations per solve", high=10_000),
-        "max_steps": _count(3000, "steps of the opening phase", high=10**7),
-        "damage_cap": _frac(0.999999, "damage at most this: residual stiffness 1 - cap "
-                            "(Abaqus DMAX)", high_open=True),
-        "stop_force_fraction": _frac(0.01, "separation: force below this fraction of "
-                                     "P_max", high_open=True),
-        "tail_grip_fraction": _frac(0.2, "P/P_max under which stalled opening control "
-                                    "yields to grip", low_open=False, high_open=True),
-    },
-    "output": {
-        "directory": Key("results", "", "(the command line's --out wins)"),
-        "fields": _flag(True, "write fields.xdmf"),
-        "fields_every": _count(10, "steps between field frames (stages are always "
-                               "written)"),
-    },
-}
+    sec: {f.name: f.metadata["key"] for f in dataclasses.fields(cls)}
+    for sec, cls in SECTIONS.items()}
 
 #: The defaults alone, section by section.
-DEFAULTS: dict[str, dict[str, Any]] = {sec: {k: key.default for k, key in table.items()}
-                                       for sec, table in SCHEMA.items()}
+DEFAULTS: dict[str, dict[str, Any]] = Scene().sections()
 
 ASSUMED = {
     "geometry.width", "geometry.height", "geometry.thickness", "geometry.notch_width",
@@ -226,14 +306,14 @@ ASSUMED = {
 
 
 
-def validate_scene(data: dict, source: str = "scene") -> dict:
-    """Return a full scene (defaults filled in) or raise :class:`InputError`."""
-    scene = copy.deepcopy(DEFAULTS)
+def validate_scene(data: dict, source: str = "scene") -> Scene:
+    """Return the full :class:`Scene` (defaults filled in) or raise :class:`InputError`."""
+    values, parameters = {sec: {} for sec in SCHEMA}, None
     for section, table in data.items():
         if section == "parameters":
             if not isinstance(table, dict):
                 raise InputError("parameters", "expected a table", source)
-            scene["parameters"] = table
+            parameters = table
             continue
         if section not in SCHEMA:
             raise InputError(str(section)[:40], f"unknown section; expected one of "
@@ -245,69 +325,71 @@ def validate_scene(data: dict, source: str = "scene") -> dict:
             if key not in SCHEMA[section]:
                 raise InputError(name, f"unknown key; expected one of "
                                  f"{sorted(SCHEMA[section])}", source)
-            scene[section][key] = SCHEMA[section][key].check(name, value, source)
+            values[section][key] = SCHEMA[section][key].check(name, value, source)
+    scene = Scene(**{sec: SECTIONS[sec](**v) for sec, v in values.items()},
+                  parameters=parameters)
     _check(scene, source)
     return scene
 
 
-def _check(s: dict, source: str) -> None:
+def _check(s: Scene, source: str) -> None:
     """The conditions that couple keys."""
-    g, m = s["geometry"], s["mesh"]
-    if not g["notch_length"] < g["width"] - 2 * m["band_size"]:
+    g, m = s.geometry, s.mesh
+    if not g.notch_length < g.width - 2 * m.band_size:
         raise InputError("geometry.notch_length",
-                         f"must be shorter than the specimen width {g['width']} m "
+                         f"must be shorter than the specimen width {g.width} m "
                          "less two band elements", source)
-    if not g["notch_width"] < m["band_height"] < g["height"]:
+    if not g.notch_width < m.band_height < g.height:
         raise InputError("mesh.band_height", "need notch_width < band_height < height", source)
-    if not 0 <= g["clip_gap"] < g["clip_extent"] * g["height"]:
+    if not 0 <= g.clip_gap < g.clip_extent * g.height:
         raise InputError("geometry.clip_gap", "must be in [0, clip_extent * height)", source)
-    if not m["band_size"] < m["band_height"]:
+    if not m.band_size < m.band_height:
         raise InputError("mesh.band_size", "must be less than mesh.band_height (the crack row "
                          "lies inside the band)", source)
-    if 0 < g["clip_gap"] < m["band_size"]:
+    if 0 < g.clip_gap < m.band_size:
         raise InputError("geometry.clip_gap", "must be 0 or at least mesh.band_size (the clips "
                          "end on a row boundary of the band, outside its crack row)", source)
-    if m["band_size"] > m["far_size"]:
+    if m.band_size > m.far_size:
         raise InputError("mesh.band_size", "must not exceed mesh.far_size", source)
-    if not 0 <= m["band_cell_length"] <= m["far_size"]:
+    if not 0 <= m.band_cell_length <= m.far_size:
         raise InputError("mesh.band_cell_length", "must be in [0, mesh.far_size] (0 = "
                          "mesh.band_size)", source)
-    if not 0 <= m["notch_size"] <= m["far_size"]:
+    if not 0 <= m.notch_size <= m.far_size:
         raise InputError("mesh.notch_size", "must be in [0, mesh.far_size] (0 = the band "
                          "cells' smaller side)", source)
-    sol = s["solver"]
-    if not sol["min_step"] <= sol["initial_step"] <= sol["max_step"]:
+    sol = s.solver
+    if not sol.min_step <= sol.initial_step <= sol.max_step:
         raise InputError("solver.initial_step", "need min_step <= initial_step <= max_step",
                          source)
-    if sol["control"] == "dissipation" and sol["scheme"] != "implicit":
+    if sol.control == "dissipation" and sol.scheme != "implicit":
         raise InputError("solver.control", "dissipation control needs solver.scheme = "
-                         "\"implicit\" (the released energy is that of the implicit step)", source)
-    if not 1 <= sol["target_iterations"] <= sol["max_iterations"]:
+                         "\"implicit\" (the released energy is that of the implicit step)",
+                         source)
+    if not 1 <= sol.target_iterations <= sol.max_iterations:
         raise InputError("solver.target_iterations", "must be in [1, solver.max_iterations]",
                          source)
-    if s["model"]["dimension"] != 2:
+    if s.model.dimension != 2:
         raise InputError("model.dimension", "the gap test is 2D plane stress (3D solids: "
                          "the material point only)", source)
-    if not m["file"]:
+    if not m.file:
         n = estimated_cells(s)
-        if n > m["max_cells"]:
+        if n > m.max_cells:
             raise InputError("mesh.max_cells", f"the generated mesh would have about {n:.3g} "
-                             f"cells, more than mesh.max_cells = {m['max_cells']}; coarsen "
+                             f"cells, more than mesh.max_cells = {m.max_cells}; coarsen "
                              "mesh.band_size or mesh.far_size, or raise the limit", source)
-    if s["model"]["degree"] == 2 and s["model"]["quadrature_degree"] < 2:
+    if s.model.degree == 2 and s.model.quadrature_degree < 2:
         raise InputError("model.quadrature_degree", "P2 needs a rule of degree >= 2 (with one "
                          "point the DG1 e33 is not determined)", source)
 
 
-def estimated_cells(s: dict) -> float:
+def estimated_cells(s: Scene) -> float:
     """Triangles of the generated mesh, estimated from the sizes: band and far field at
     their sizes, the grading between them left out (the shipped scenes have 1.1-2.1x
     this many)."""
-    g, m = s["geometry"], s["mesh"]
+    g, m = s.geometry, s.mesh
     # ratios first: a product of two sizes near the smallest float underflows to 0
-    band = (g["width"] / m["band_size"]) * (m["band_height"] / (m["band_cell_length"]
-                                                                 or m["band_size"]))
-    far = (g["width"] / m["far_size"]) * ((g["height"] - m["band_height"]) / m["far_size"])
+    band = (g.width / m.band_size) * (m.band_height / (m.band_cell_length or m.band_size))
+    far = (g.width / m.far_size) * ((g.height - m.band_height) / m.far_size)
     return 2.0 * (band + far)
 
 
@@ -332,19 +414,21 @@ def apply_override(data: dict, assignment: str, source: str = "--set") -> None:
     data[key] = _parse_value(text.strip())
 
 
-def load_scene(path: str | Path, overrides=()) -> dict:
-    """Read, override and validate a scene file; parameter paths resolve beside it."""
+def load_scene(path: str | Path, overrides=()) -> Scene:
+    """Read, override and validate a scene file; parameter and mesh paths resolve beside it."""
     path = Path(path)
     data = parse_toml(path, "scene")
     for a in overrides:
         apply_override(data, a)
     scene = validate_scene(data, str(path))
-    for sec, key in (("model", "parameters"), ("mesh", "file")):
-        if scene[sec][key]:
-            p = Path(scene[sec][key])
-            scene[sec][key] = str(p if p.is_absolute() else path.parent / p)
-    scene["source"] = str(path)
-    return scene
+
+    def beside(name: str) -> str:
+        return name and str(Path(name) if Path(name).is_absolute() else path.parent / name)
+
+    return dataclasses.replace(
+        scene, source=str(path),
+        model=dataclasses.replace(scene.model, parameters=beside(scene.model.parameters)),
+        mesh=dataclasses.replace(scene.mesh, file=beside(scene.mesh.file)))
 
 
 def reference_markdown() -> str:

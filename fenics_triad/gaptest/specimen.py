@@ -1,11 +1,11 @@
 """The tensile gap test: a centre-notched sheet opened in y, dead-load sigma_xx on its sides.
 
-Load sequence (the paper hangs the weights first): sigma_xx is ramped with the grips held, then held
-constant while the top grip moves in y. The opening phase is driven by the crack
-opening at the notch (indirect displacement control), so the grip displacement may
-snap back; damage is integrated by IMPL-EX, corrected to the implicit step by staggered
-passes (solver.scheme), with the step's damage change against its predictor
-controlling the step size.
+Load sequence (the paper hangs the weights first): sigma_xx is ramped with the grips
+held, then held constant while the top grip moves in y. :class:`GapTest` builds the
+mesh, model, problem and solver of a scene; :func:`run_scene` ramps the side load and
+hands the opening phase to :mod:`~fenics_triad.gaptest.controller`; :class:`GapTestRun`
+records each converged step (curve, fields, checkpoint, energy account) and writes the
+summary.
 """
 
 from __future__ import annotations
@@ -25,14 +25,15 @@ from dolfinx import fem
 
 from .. import compat
 from ..errors import InputError, SolverStopped
-from ..fem.pathfollow import DissipationPath, PathSettings
+from ..fem.pathfollow import PathSettings
 from ..fem.problem import TriadProblem, cell_widths, crack_band_ratio
-from ..fem.solver import BorderedNewton, NewtonResult
+from ..fem.solver import BorderedNewton
 from ..model import material_point
 from ..model.constitutive import Effects, TriadComposite
 from ..model.knit import plain_jersey
 from ..model.parameters import load_parameters
 from . import checkpoint
+from .controller import dissipation_phase, opening_phase
 from .mesh import BOTTOM, LEFT, RIGHT, TOP, check_mesh_file, gap_test_mesh
 from .output import (
     DirectoryLock,
@@ -44,6 +45,7 @@ from .output import (
     signals_deferred,
 )
 from .record import EnergyBook, RunState
+from .scene import MeshSettings, Scene
 
 __all__ = ["GapTest", "GapTestRun", "compile_scene", "run_scene"]
 
@@ -51,71 +53,72 @@ log = logging.getLogger(__name__)
 
 
 def effects_of(scene) -> Effects:
-    m = scene["model"]
-    return Effects(m["matrix_damage"], m["yarn_axial_damage"], m["yarn_transverse_damage"],
-                   m["geometric_stage"])
+    """The model effects a scene switches on (its ``model`` flags)."""
+    m = scene.model
+    return Effects(m.matrix_damage, m.yarn_axial_damage, m.yarn_transverse_damage,
+                   m.geometric_stage)
 
 
-def scene_parameters(scene: dict):
+def scene_parameters(scene: Scene):
     """The scene's :class:`~fenics_triad.parameters.Parameters` (its [parameters] table,
     its model.parameters file, or Table I), or InputError naming the key."""
-    params = scene.get("parameters") or (scene["model"]["parameters"] or None)
+    params = scene.parameters or (scene.model.parameters or None)
     try:
         return load_parameters(params)
     except InputError as e:
         raise InputError(f"parameters.{e.key}" if params is not None and
                          not isinstance(params, str) else e.key, e.expected,
-                         e.source or scene.get("source")) from None
+                         e.source or scene.source) from None
 
 
-def check_inputs(scene: dict) -> None:
+def check_inputs(scene: Scene) -> None:
     """The checks of a scene's files that :class:`GapTest` makes, without a mesh or a
     form: its parameters and its mesh file (rank-local; for a sweep's parent)."""
     scene_parameters(scene)
-    if scene["mesh"]["file"]:
+    if scene.mesh.file:
         check_mesh_file(scene)
 
 
 class GapTest:
     """Mesh, model, problem and solver of one gap-test scene."""
 
-    def __init__(self, scene: dict, comm=MPI.COMM_WORLD, msh=None, facets=None, triads=None):
+    def __init__(self, scene: Scene, comm=MPI.COMM_WORLD, msh=None, facets=None, triads=None):
         """``triads``: another knit's :class:`~fenics_triad.knit.Triads` (None: the
         paper's plain jersey at the scene's stitch size)."""
         self.scene, self.comm = scene, comm
-        g, m = scene["geometry"], scene["model"]
-        if scene["solver"]["linear_solver"] == "petsc" and comm.size > 1:
+        g, m = scene.geometry, scene.model
+        if scene.solver.linear_solver == "petsc" and comm.size > 1:
             raise InputError("solver.linear_solver", f"'petsc' is PETSc's LU on one rank; "
-                             f"on {comm.size} ranks use 'mumps'", scene.get("source"))
+                             f"on {comm.size} ranks use 'mumps'", scene.source)
         self.params = scene_parameters(scene)
         if msh is None:
             msh, facets = gap_test_mesh(scene, comm)
         self.mesh, self.facets = msh, facets
-        self.h_ref = m["h_ref"] or g["stitch_width"]
+        self.h_ref = m.h_ref or g.stitch_width
         if triads is None:
-            triads = plain_jersey(g["stitch_width"], g["stitch_height"])
-        if m["triad_count"] < len(triads):  # fewer triads, merged by weight (cheaper forms)
-            triads = triads.merged(m["triad_count"])
+            triads = plain_jersey(g.stitch_width, g.stitch_height)
+        if m.triad_count < len(triads):  # fewer triads, merged by weight (cheaper forms)
+            triads = triads.merged(m.triad_count)
         self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True,
-                                    band_energy=m["band_energy"], band_axis=m["band_axis"],
-                                    thickness=m["thickness_strain"])
-        if m["band_start"] == "peak" and m["crack_band"] and self.model.effects.any_damage:
+                                    band_energy=m.band_energy, band_axis=m.band_axis,
+                                    thickness=m.thickness_strain)
+        if m.band_start == "peak" and m.crack_band and self.model.effects.any_damage:
             self.model.start_band_at(
-                material_point.crack_row_peak_history(self.model, m["strain"]))
+                material_point.crack_row_peak_history(self.model, m.strain))
         ratio = None
         self.coarse = None  # local cells wider than h_ref: their softening is not regularised
-        if m["crack_band"] and self.model.effects.any_damage:
-            band = _band_cells(msh, scene["mesh"]["band_height"])
+        if m.crack_band and self.model.effects.any_damage:
+            band = _band_cells(msh, scene.mesh.band_height)
             # the crack runs along the ligament (x): its band is as wide as a cell is in y
             ratio, h_band = crack_band_ratio(msh, self.h_ref, band, normal_axis=1)
             if h_band > self.h_ref * (1 + 1e-9):
                 raise InputError("mesh.band_size",
                                  f"cells in the crack band reach h = {h_band:.3g} m > "
                                  f"h_ref = {self.h_ref:.3g} m (snap-back inside an element); "
-                                 "refine the band", scene.get("source"))
+                                 "refine the band", scene.source)
             self.coarse = cell_widths(msh, normal_axis=1) > self.h_ref * (1 + 1e-9)
         self.sigma_scale = fem.Constant(msh, compat.ScalarType(0.0))
-        sxx = scene["loading"]["sigma_xx"]
+        sxx = scene.loading.sigma_xx
         # a Constant, not a literal: the value never reaches the generated code
         self.sigma_xx = fem.Constant(msh, compat.ScalarType(sxx))
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
@@ -127,11 +130,11 @@ class GapTest:
         def external(v):  # dead load sigma_xx per unit reference length (per thickness)
             return self.sigma_scale * self.sigma_xx * clip_travel(v)
 
-        sol = scene["solver"]
+        sol = scene.solver
         t0 = time.perf_counter()
-        self.problem = TriadProblem(msh, self.model, m["strain"], m["degree"],
-                                    m["quadrature_degree"], sol["scheme"], ratio,
-                                    sol["damage_cap"], external if sxx else None,
+        self.problem = TriadProblem(msh, self.model, m.strain, m.degree,
+                                    m.quadrature_degree, sol.scheme, ratio,
+                                    sol.damage_cap, external if sxx else None,
                                     release=self._release_region(msh))
         self.jit_s = time.perf_counter() - t0
         u = ufl.split(self.problem.w)[0]
@@ -139,9 +142,9 @@ class GapTest:
         bcs, grip = self._boundary_conditions()
         self.notch_gauge, control = self._opening_vectors()
         self.solver = BorderedNewton(self.problem, bcs, grip, control,
-                                     sol["rtol"], sol["atol"], sol["max_iterations"],
-                                     lu=sol["linear_solver"])
-        self.path_settings = self._path_settings() if sol["control"] == "dissipation" else None
+                                     sol.rtol, sol.atol, sol.max_iterations,
+                                     lu=sol.linear_solver)
+        self.path_settings = self._path_settings() if sol.control == "dissipation" else None
         self._right_uy = None
         self.n_dofs = self.problem.W.dofmap.index_map.size_global * \
             self.problem.W.dofmap.index_map_bs
@@ -150,13 +153,13 @@ class GapTest:
         """The release dissipation control measures (TriadProblem's ``release``): False
         without that control, True for every cell, else a DG0 indicator of the band or the
         crack row (``solver.release_region``)."""
-        sol = self.scene["solver"]
-        if sol["control"] != "dissipation":
+        sol = self.scene.solver
+        if sol.control != "dissipation":
             return False
-        region = sol["release_region"]
+        region = sol.release_region
         if region == "all":
             return True
-        height = self.scene["mesh"]["band_size" if region == "crack_row" else "band_height"]
+        height = self.scene.mesh.band_size if region == "crack_row" else self.scene.mesh.band_height
         return _cells_within(msh, height / 2, region)
 
     def _path_settings(self) -> PathSettings:
@@ -166,19 +169,19 @@ class GapTest:
 
         A crack-row cell's is h_ref x its length x the calibrated crack-row point's work to
         rupture (the crack band keeps h x the band law's energy at h_ref x that)."""
-        sol, g, msh = self.scene["solver"], self.scene["geometry"], self.scene["mesh"]
+        sol, g, mesh_keys = self.scene.solver, self.scene.geometry, self.scene.mesh
         per_area = self.h_ref * material_point.crack_row_fracture_work(
-            self.model, self.scene["model"]["strain"]) if self.model.effects.any_damage \
+            self.model, self.scene.model.strain) if self.model.effects.any_damage \
             else 1.0
-        cell = per_area * (msh["band_cell_length"] or msh["band_size"])
-        ligament = per_area * (g["width"] - g["notch_length"])
-        return PathSettings(sol["initial_step"], sol["max_step"], sol["min_step"],
-                            release_cap=sol["release_step"] * cell,
-                            switch_release=min(sol["release_switch"] * ligament,
-                                               0.5 * sol["release_step"] * cell),
-                            target_iterations=sol["target_iterations"],
-                            max_iterations=min(sol["max_iterations"],
-                                               4 * sol["target_iterations"]))
+        cell = per_area * (mesh_keys.band_cell_length or mesh_keys.band_size)
+        ligament = per_area * (g.width - g.notch_length)
+        return PathSettings(sol.initial_step, sol.max_step, sol.min_step,
+                            release_cap=sol.release_step * cell,
+                            switch_release=min(sol.release_switch * ligament,
+                                               0.5 * sol.release_step * cell),
+                            target_iterations=sol.target_iterations,
+                            max_iterations=min(sol.max_iterations,
+                                               4 * sol.target_iterations))
 
     def _boundary_conditions(self):
         W, f = self.problem.W, self.facets
@@ -186,13 +189,13 @@ class GapTest:
         bcs, zero = [], compat.ScalarType(0.0)
         bottom, top = f.find(BOTTOM), f.find(TOP)
         for comp in (0, 1):
-            if comp == 0 and self.scene["loading"]["grip_x"] == "sliding":
+            if comp == 0 and self.scene.loading.grip_x == "sliding":
                 continue
             for facets in (bottom, top):
                 dofs = fem.locate_dofs_topological(Wu.sub(comp), 1, facets)
                 bcs.append(fem.dirichletbc(zero, dofs, Wu.sub(comp)))
-        if self.scene["loading"]["grip_x"] == "sliding":  # fix rigid motion in x at one point
-            L = self.scene["geometry"]["height"] / 2
+        if self.scene.loading.grip_x == "sliding":  # fix rigid motion in x at one point
+            L = self.scene.geometry.height / 2
             V0, _ = Wu.sub(0).collapse()
             dofs = fem.locate_dofs_geometrical(
                 (Wu.sub(0), V0), lambda x: np.isclose(x[0], 0.0) & np.isclose(x[1], -L))
@@ -213,7 +216,9 @@ class GapTest:
             x = V.tabulate_dof_coordinates()[:, 0]
             dofs = np.asarray(dofs)[x > 1e-12]
             self._right_uy = np.setdiff1d(dofs, self.solver.grip_dofs)
-        self.problem.w.x.array[self._right_uy] *= 1 + self.SYMMETRY_NUDGE
+        w = self.problem.unknowns_array()
+        w[self._right_uy] *= 1 + self.SYMMETRY_NUDGE
+        self.problem.set_unknowns(w)
 
     def clip_travel(self) -> float:
         """int u_x ds over the right clips minus the left ones (m^2; 0 without sigma_xx)."""
@@ -246,7 +251,7 @@ class GapTest:
             c.destroy()
             if required:
                 raise InputError("mesh", "no mesh nodes at the notch centre (0, +-notch_width/2) "
-                                 "for the crack-opening gauge", self.scene.get("source"))
+                                 "for the crack-opening gauge", self.scene.source)
             return None
         return c
 
@@ -258,11 +263,11 @@ class GapTest:
         the notch opening stalls while the ends still open, so a notch-only control loses
         the path in the tail.
         """
-        g = self.scene["geometry"]
-        notch = [(0.0, g["notch_width"] / 2)]
+        g = self.scene.geometry
+        notch = [(0.0, g.notch_width / 2)]
         c_notch = self._gauge_vector(notch)
-        y_end = self.scene["mesh"]["band_height"] / 2
-        c = self._gauge_vector(notch + [(-g["width"] / 2, y_end), (g["width"] / 2, y_end)],
+        y_end = self.scene.mesh.band_height / 2
+        c = self._gauge_vector(notch + [(-g.width / 2, y_end), (g.width / 2, y_end)],
                                required=False)
         if c is None:
             log.warning("no nodes at the ligament ends (+-W/2, +-band_height/2): "
@@ -292,20 +297,20 @@ RESULT_FIGURES = ("P_max_N", "G_f_J_m2", "W_J", "G_f_path_J_m2", "W_path_J", "W_
                   "grip_travel_max_m", "external_work_J")
 
 
-def compile_scene(scene: dict, comm=MPI.COMM_WORLD, triads=None) -> float:
+def compile_scene(scene: Scene, comm=MPI.COMM_WORLD, triads=None) -> float:
     """Compile every form and Expression a run of this scene compiles, so that FFCx's
     cache holds them for the runs that follow; the seconds it took (the cache's or the
     compiler's). sigma_xx = 0 and sigma_xx != 0 compile different forms (the side load's),
     its value none: one scene of each kind fills the cache for every case of a sweep."""
     t0 = time.perf_counter()
     gap_test = GapTest(scene, comm, triads=triads)
-    g = scene["geometry"]
-    _Regions(gap_test.mesh, scene["mesh"], g["thickness"], g["notch_length"] / 2)
+    g = scene.geometry
+    _Regions(gap_test.mesh, scene.mesh, g.thickness, g.notch_length / 2)
     gap_test.solver.destroy()
     return time.perf_counter() - t0
 
 
-def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
+def run_scene(scene: Scene, out_dir, comm=MPI.COMM_WORLD, progress=None,
               restart: bool = False, triads=None) -> dict:
     """Run the gap test of a scene into out_dir; return the summary.
 
@@ -327,35 +332,35 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     lock = DirectoryLock(out, comm)
     out = prepare_directory(out_dir, comm, keep=restart)
     run = GapTestRun(gap_test, out, wall0, progress=progress, checkpoint_data=ckpt)
-    p, s = gap_test.problem, gap_test.solver
-    load = scene["loading"]
+    problem, solver = gap_test.problem, gap_test.solver
+    load = scene.loading
     completed, reason = False, ""
     stop_mode = None  # the tangent's critical mode where the solver stopped
     try:
         # phase 1: sigma_xx ramp, grips held
-        if load["sigma_xx"]:
-            n = load["ramp_steps"]
+        if load.sigma_xx:
+            n = load.ramp_steps
             for i in range(run.state.ramp_done + 1, n + 1):
                 gap_test.sigma_scale.value = i / n
-                p.extrapolate(0.0)
-                res = s.solve(0.0, "grip")
+                problem.extrapolate(0.0)
+                res = solver.solve(0.0, "grip")
                 if not res.converged:
                     raise SolverStopped(f"side load: the specimen cannot carry sigma_xx = "
-                                        f"{load['sigma_xx']:.4g} Pa with the grips held "
+                                        f"{load.sigma_xx:.4g} Pa with the grips held "
                                         f"({res.reason} at {100 * i / n:.0f}% of the ramp)")
-                p.update()
+                problem.update()
                 run.commit("ramp", res, 0.0, 0)
                 run.state.ramp_done = i
                 run.state.F0 = run.state.P_prev  # what a load cell zeroed here reads as 0
                 run.save_checkpoint()
         if gap_test.path_settings is not None:
-            reason = _dissipation_phase(gap_test, run)
+            reason = dissipation_phase(gap_test, run)
         else:
-            reason = _opening_phase(gap_test, run)
+            reason = opening_phase(gap_test, run)
         completed = reason in ("separation", "grip travel reached")
     except SolverStopped as e:
         reason = str(e)
-        if max(run.state.coarse_omega) >= scene["solver"]["damage_cap"]:
+        if max(run.state.coarse_omega) >= scene.solver.damage_cap:
             reason += "; cells wider than h_ref had ruptured (unregularised)"
         stop_mode = _critical_mode(gap_test, run.saved)
         if stop_mode is not None:
@@ -365,7 +370,7 @@ def run_scene(scene: dict, out_dir, comm=MPI.COMM_WORLD, progress=None,
     finally:
         with signals_deferred():  # a second Ctrl-C or SIGTERM waits until the files close
             result = run.close(completed, reason, stop_mode)
-            s.destroy()
+            solver.destroy()
             lock.release()
     return result
 
@@ -382,17 +387,17 @@ class GapTestRun:
                  checkpoint_data=None):
         self.gap_test, self.out, self.progress = gap_test, out, progress
         scene = gap_test.scene
-        self.H0 = scene["geometry"]["thickness"]
-        self.C0 = scene["geometry"]["notch_length"]
-        p = gap_test.problem
+        self.H0 = scene.geometry.thickness
+        self.C0 = scene.geometry.notch_length
+        problem = gap_test.problem
         self.state = RunState()
         #: the previous step's unknowns and history (the P_max frame, the predictor)
         self.saved: dict[str, np.ndarray] = {}
-        psi_cells = p.secant_energy_cells()
-        self.energy = EnergyBook(stored=p.stored_energy(psi_cells) * self.H0)
+        psi_cells = problem.secant_energy_cells()
+        self.energy = EnergyBook(stored=problem.stored_energy(psi_cells) * self.H0)
         # per owned cell (J), the matrix's and the yarns': the secant energy and what
         # damage released of it
-        self.cells = {} if not p.has_history else dict(stored=psi_cells * self.H0,
+        self.cells = {} if not problem.has_history else dict(stored=psi_cells * self.H0,
                                                         dissipated=np.zeros_like(psi_cells))
         self.wall0 = wall0
         if checkpoint_data is not None:
@@ -403,11 +408,11 @@ class GapTestRun:
         else:
             checkpoint.write_scene(out, scene, gap_test.comm)
         self.factorised_before = self.state.factorisations
-        self.writer = ResultWriter(out, p, scene["output"]["fields"],
-                                   scene["output"]["fields_every"],
+        self.writer = ResultWriter(out, problem, scene.output.fields,
+                                   scene.output.fields_every,
                                    continue_at=self.state.step if checkpoint_data is not None
                                    else None)
-        self.regions = _Regions(gap_test.mesh, scene["mesh"], self.H0, self.C0 / 2)
+        self.regions = _Regions(gap_test.mesh, scene.mesh, self.H0, self.C0 / 2)
         if self.cells:
             self.writer.add_cell_field(
                 "dissipated_energy_J_m3",
@@ -416,9 +421,11 @@ class GapTestRun:
 
     # -- checkpoints --------------------------------------------------------------------
     def checkpoint_meta(self) -> dict:
+        """The run's record and energy book as plain data, for a checkpoint."""
         return dict(state=self.state.as_dict(), energy=self.energy.as_dict())
 
     def checkpoint_arrays(self) -> dict[str, np.ndarray]:
+        """The run's saved state and per-cell arrays, for a checkpoint."""
         return {**{f"saved_{k}": v for k, v in self.saved.items()},
                 **{f"cells_{k}": v for k, v in self.cells.items()}}
 
@@ -433,6 +440,7 @@ class GapTestRun:
                 self.cells[k[len("cells_"):]] = v
 
     def save_checkpoint(self, arrays=None) -> None:
+        """Keep these arrays as the last converged step's, and write this rank's checkpoint."""
         self.saved.update(arrays or {})
         checkpoint.write(self.out, self.gap_test, self)
 
@@ -440,9 +448,9 @@ class GapTestRun:
     def _stored(self, w=None, kappa=None):
         """Secant energy (J) per owned cell at state w and history kappa (None: the
         current ones); None for an elastic model without a potential."""
-        p = self.gap_test.problem
-        with p.temporarily(w=w, kappa_trial=kappa if p.has_history else None):
-            psi = p.secant_energy_cells()
+        problem = self.gap_test.problem
+        with problem.temporarily(w=w, kappa_trial=kappa if problem.has_history else None):
+            psi = problem.secant_energy_cells()
         return None if psi is None else psi * self.H0
 
     def _total(self, c) -> float:
@@ -460,29 +468,30 @@ class GapTestRun:
         W_ext - delta psi, which must not be negative (counted apart); per cell, in
         proportion to what its ends release there.
         """
-        gap_test, p, s, e = self.gap_test, self.gap_test.problem, self.gap_test.solver, self.energy
-        sxx = gap_test.scene["loading"]["sigma_xx"]
+        gap_test, e = self.gap_test, self.energy
+        problem, solver = gap_test.problem, gap_test.solver
+        sxx = gap_test.scene.loading.sigma_xx
         jump = res_jump
         external_n = e.external
-        P_eq = s.reaction() * self.H0
+        P_eq = solver.reaction() * self.H0
         side_force = float(gap_test.sigma_scale.value) * sxx * self.H0
         travel = gap_test.clip_travel()
-        e.external += 0.5 * (e.P_eq + P_eq) * (s.lam - self.state.lam_prev) \
+        e.external += 0.5 * (e.P_eq + P_eq) * (solver.lam - self.state.lam_prev) \
             + 0.5 * (e.side_force + side_force) * (travel - e.travel)
         e.P_eq, e.side_force, e.travel = P_eq, side_force, travel
-        kappa_n = p.kappa_old.x.array.copy() if p.has_history else None
-        w_n = self.saved["w"] if self.saved else np.zeros_like(p.w.x.array)
+        kappa_n = problem.kappa_old.x.array.copy() if problem.has_history else None
+        w_n = self.saved["w"] if self.saved else np.zeros_like(problem.w.x.array)
         # passes that did not settle: the state is in equilibrium with the last pass's
         # history, not with its own (committing that would start the next step far from
         # equilibrium, where Newton inverts cells); the next step's passes go on from it
-        p.advance(equilibrium=unsettled)
+        problem.advance(equilibrium=unsettled)
         psi_c = self._stored()
         psi = self._total(psi_c) if gap_test.model.has_potential else math.nan
-        if p.has_history:
+        if problem.has_history:
             ends_c = (self.cells["stored"] - self._stored(w=w_n),
                       self._stored(kappa=kappa_n) - psi_c)
             ends = (self._total(ends_c[0]), self._total(ends_c[1]))
-        if p.has_history and not jump and not resolved:
+        if problem.has_history and not jump and not resolved:
             # the release at the step's two ends, psi(u, kappa_n) - psi(u, kappa_n+1) at
             # u_n and at u_n+1; ends that disagree by more than 3x mean the damage did not
             # grow along the step but snapped at one end (the last of the ligament
@@ -502,9 +511,9 @@ class GapTestRun:
             e.released_in_jumps += released
             e.least_jump_release = min(e.least_jump_release, released)
             e.jumps += 1
-        elif p.has_history:
+        elif problem.has_history:
             e.dissipated += 0.5 * sum(ends) if gap_test.model.has_potential else math.nan
-        if p.has_history:
+        if problem.has_history:
             # per cell: the trapezoid; a jump's release in proportion to its ends' there.
             # Without a potential the secant energy's release (no balance to close)
             release = 0.5 * (ends_c[0] + ends_c[1])
@@ -529,44 +538,46 @@ class GapTestRun:
 
     def _commit(self, phase, res, err, cuts, passes, jump, unsettled, control,
                 resolved) -> float:
-        gap_test, p, s, st = self.gap_test, self.gap_test.problem, self.gap_test.solver, self.state
+        gap_test, st = self.gap_test, self.state
+        problem, solver = gap_test.problem, gap_test.solver
         comm = gap_test.comm
         jump = self._book_energy(jump, resolved, unsettled)
         st.step += 1
-        P = s.reaction() * self.H0
-        dlam = s.lam - st.lam_prev
+        P = solver.reaction() * self.H0
+        dlam = solver.lam - st.lam_prev
         st.work_path += 0.5 * (P + st.P_prev) * dlam
         # eq. (1) as a displacement-controlled machine records it: a snap-back of the
         # computed path is a vertical drop at the largest grip travel so far, so only
         # travel beyond it does work (the force then on the branch below)
-        if s.lam > st.lam_max:
+        if solver.lam > st.lam_max:
             if st.lam_prev >= st.lam_max:
                 st.work += 0.5 * (P + st.P_prev) * dlam
             else:
-                st.work += P * (s.lam - st.lam_max)
-            st.lam_max = s.lam
+                st.work += P * (solver.lam - st.lam_max)
+            st.lam_max = solver.lam
         omega_m = omega_y = 0.0
         omega = None
-        if p.has_history:
-            omega = p.damage_values(p.kappa_old.x.array).reshape(-1, 1 + len(gap_test.model.triads))
+        if problem.has_history:
+            omega = problem.damage_values(problem.kappa_old.x.array).reshape(
+                -1, 1 + len(gap_test.model.triads))
             omega_m = comm.allreduce(float(omega[:, 0].max()) if omega.size else 0.0, op=MPI.MAX)
             omega_y = comm.allreduce(float(omega[:, 1:].max()) if omega.size else 0.0, op=MPI.MAX)
             if gap_test.coarse is not None:
                 _watch_coarse_cells(gap_test, omega, st)
-        tips = self.regions.crack_tips(omega) if p.has_history else (0.0, 0.0)
+        tips = self.regions.crack_tips(omega) if problem.has_history else (0.0, 0.0)
         e = self.energy
         row = dict(step=st.step, phase=phase, control=control or st.mode or "grip",
-                   displacement_m=s.lam, force_N=P, crack_left_m=tips[0],
+                   displacement_m=solver.lam, force_N=P, crack_left_m=tips[0],
                    crack_right_m=tips[1], crack_opening_m=gap_test.notch_opening(),
                    sigma_xx_Pa=float(gap_test.sigma_scale.value)
-                   * gap_test.scene["loading"]["sigma_xx"],
+                   * gap_test.scene.loading.sigma_xx,
                    newton_iterations=res.iterations, cuts=cuts, max_omega_matrix=omega_m,
                    max_omega_yarn=omega_y, work_J=st.work, work_path_J=st.work_path,
                    external_work_J=e.external, stored_energy_J=e.stored,
                    dissipated_J=e.dissipated, implex_error=err, staggers=passes,
                    unstable_jump=int(jump), wall_s=time.perf_counter() - self.wall0)
         st.wall_s = row["wall_s"]
-        st.factorisations = self.factorised_before + s.n_factorisations
+        st.factorisations = self.factorised_before + solver.n_factorisations
         self.n_rows += 1
         self.writer.row(row)
         n = st.step
@@ -581,14 +592,14 @@ class GapTestRun:
             st.P_max, st.step_Pmax, st.W_Pmax = P, n, st.work
         elif st.step_Pmax == n - 1 and self.saved:
             # the previous step was the peak so far: write its fields (a stage of Fig. 6/7)
-            with p.temporarily(w=self.saved["w"], kappa_old=self.saved.get("kappa")):
+            with problem.temporarily(w=self.saved["w"], kappa_old=self.saved.get("kappa")):
                 self.writer.fields(float(n - 1))
-        self.saved["w"] = p.w.x.array.copy()
-        if p.has_history:
-            self.saved["kappa"] = p.kappa_old.x.array.copy()
+        self.saved["w"] = problem.unknowns_array()
+        if problem.has_history:
+            self.saved["kappa"] = problem.kappa_old.x.array.copy()
         if stage or n % self.writer.every == 0:
             self.writer.fields(float(n))
-        st.P_prev, st.lam_prev = P, s.lam
+        st.P_prev, st.lam_prev = P, solver.lam
         st.n_newton += res.iterations
         if self.progress:
             self.progress(row)
@@ -596,7 +607,8 @@ class GapTestRun:
 
     # -- the result ---------------------------------------------------------------------
     def summary(self, completed: bool, reason: str) -> dict:
-        gap_test, st, e, sol = self.gap_test, self.state, self.energy, self.gap_test.scene["solver"]
+        """summary.json's figures: P_d, P_max, W, G_f (and tared), cost, energies, stop reason."""
+        gap_test, st, e, sol = self.gap_test, self.state, self.energy, self.gap_test.scene.solver
         C0H0 = self.C0 * self.H0
         # a load cell zeroed after the side load is hung reads P - F0
         W_tared = st.work - st.F0 * st.lam_max
@@ -606,15 +618,15 @@ class GapTestRun:
                     G_f_tared_J_m2=W_tared / C0H0,
                     G_f_path_J_m2=st.work_path / C0H0, W_path_J=st.work_path,
                     W_to_P_max_J=st.W_Pmax, grip_travel_max_m=st.lam_max,
-                    sigma_xx_Pa=gap_test.scene["loading"]["sigma_xx"], completed=completed,
+                    sigma_xx_Pa=gap_test.scene.loading.sigma_xx, completed=completed,
                     stop_reason=reason, n_steps=st.step, n_newton=st.n_newton,
                     n_dofs=gap_test.n_dofs, wall_s=time.perf_counter() - self.wall0,
                     jit_s=gap_test.jit_s,
                     n_factorisations=self.factorised_before + gap_test.solver.n_factorisations,
                     step_P_max=st.step_Pmax, step_first_matrix_damage=st.first_matrix,
                     step_first_yarn_rupture=st.first_rupture, h_ref_m=gap_test.h_ref,
-                    scheme=sol["scheme"], control=sol["control"],
-                    strain=gap_test.scene["model"]["strain"], external_work_J=e.external,
+                    scheme=sol.scheme, control=sol.control,
+                    strain=gap_test.scene.model.strain, external_work_J=e.external,
                     stored_energy_J=e.stored, dissipated_J=e.dissipated,
                     energy_balance_error=e.balance_error(),
                     energy_released_in_jumps_J=e.released_in_jumps,
@@ -643,12 +655,12 @@ class GapTestRun:
 def _critical_mode(gap_test: GapTest, saved: dict):
     """The tangent's critical mode at the last converged state of an implicit run (None
     for the other schemes, whose forms hold a history of their own, or before a step)."""
-    p = gap_test.problem
-    if p.scheme != "implicit" or not saved:
+    problem = gap_test.problem
+    if problem.scheme != "implicit" or not saved:
         return None
-    p.set_state_arrays(dict(w=saved["w"], kappa_old=saved.get("kappa")))
-    if p.has_history:
-        p.free_history()
+    problem.set_state_arrays(dict(w=saved["w"], kappa_old=saved.get("kappa")))
+    if problem.has_history:
+        problem.free_history()
     return gap_test.solver.critical_mode()
 
 
@@ -657,7 +669,7 @@ class _Regions:
     |y| <= band_height/2, the rest of the specimen, and rows of band_size by distance
     from the crack line (cell midpoints)."""
 
-    def __init__(self, msh, mesh_scene: dict, thickness: float, tip: float):
+    def __init__(self, msh, mesh_scene: MeshSettings, thickness: float, tip: float):
         from dolfinx import mesh as dmesh
         from dolfinx.fem import petsc as fem_petsc
 
@@ -668,7 +680,7 @@ class _Regions:
                                                             dtype=np.int32))
         self.n_cells, self.x, self.tip = len(mid), mid[:n, 0], tip
         y = np.abs(mid[:n, 1])
-        s, b = mesh_scene["band_size"], mesh_scene["band_height"] / 2
+        s, b = mesh_scene.band_size, mesh_scene.band_height / 2
         self.row = y < s / 2
         self.band = (y <= b) & ~self.row
         self.distance = np.minimum(np.floor(y / s + 0.5), np.ceil(b / s)).astype(int)
@@ -718,246 +730,8 @@ def _watch_coarse_cells(gap_test: GapTest, omega, state) -> None:
              for v in (local[..., 0], local[..., 1:])]
     before = state.coarse_omega
     state.coarse_omega = [max(a, b) for a, b in zip(before, worst, strict=True)]
-    cap = gap_test.scene["solver"]["damage_cap"]
+    cap = gap_test.scene.solver.damage_cap
     if max(before) < cap <= max(worst):
         log.warning("damage reached the cap at step %d in cells wider than h_ref = %.3g m "
                     "(outside the crack band): not regularised; refine mesh.far_size or "
                     "widen mesh.band_height", state.step, gap_test.h_ref)
-
-
-def _finish_jump(s, p, target, mode, sol, res, err):
-    """More staggered passes (up to 10 x max_staggers) at a fixed control; if a solve
-    fails on the way, the state it started from is kept. Returns (res, err, passes).
-
-    Plain passes first. Where they stop shrinking the change (over 20 passes), two
-    points are taking turns to load, a two-cycle that plain passes do not leave; the
-    rest of the passes are then relaxed by half."""
-    start, lam = p.state_arrays(), s.lam
-    tol, cap = sol["stagger_tolerance"], 10 * sol["max_staggers"]
-    changes = []
-
-    def stalled(change):
-        changes.append(change)
-        return len(changes) > 20 and changes[-1] > 0.98 * changes[-21]
-
-    def relaxed():
-        p.correct(relaxation=0.5)
-
-    more, err_more, passes = s.stagger(target, mode, tol, cap, res, err, stop=stalled)
-    if more.converged and err_more > tol and passes < cap:
-        more, err_more, extra = s.stagger(target, mode, tol, cap - passes, more, err_more,
-                                          correct=relaxed)
-        passes += extra
-    if more.converged:
-        return more, err_more, passes
-    p.set_state_arrays(dict(w=start["w"], kappa_trial=start["kappa_trial"]))
-    s.lam = lam
-    p.update()
-    res.iterations = more.iterations  # the failed passes were spent all the same
-    return res, err, passes
-
-
-@dataclasses.dataclass
-class _Attempt:
-    """One try at an opening-phase step (:func:`_try_opening_step`)."""
-
-    res: NewtonResult  # passes included
-    #: the last pass's damage change (staggered), else the predictor's error
-    err: float = 0.0
-    #: the predictor's error against the converged state
-    err_pred: float = 0.0
-    passes: int = 0
-    #: the predictor's error is within bounds (the step's size fits)
-    ok: bool = False
-    #: its passes did not settle and were finished at this control (the jump rule)
-    by_jump_rule: bool = False
-    accepted: bool = False
-
-
-def _try_opening_step(gap_test: GapTest, target: float, mode: str, ratio: float,
-                      last: bool, err_cut: float, stag_cut: float) -> _Attempt:
-    """Solve one opening-phase step from the IMPL-EX predictor (``ratio``: this step's
-    size over the last one's) and decide whether it is taken.
-
-    The predictor's error keeps the step (and the curve's sampling) small where damage
-    grows; a step is taken when it is within twice ``solver.damage_tolerance``, when
-    halving the step no longer reduces it (``err_cut``: the error of the last cut; an
-    unstable jump that no step resolves, which the curve shows) or at the smallest step
-    (``last``). Staggered passes that do not settle are judged the same way against
-    ``stag_cut``."""
-    p, s, sol = gap_test.problem, gap_test.solver, gap_test.scene["solver"]
-    tol = sol["damage_tolerance"]
-    p.extrapolate(ratio)
-    at = _Attempt(s.solve(target, mode))
-    if at.res.converged:
-        p.update()
-        at.err = at.err_pred = p.implex_error()
-        if not math.isfinite(at.err_pred):  # NaN/Inf damage: a failed step
-            at.res.converged, at.res.reason = False, "NaN/Inf damage"
-    if not at.res.converged:
-        return at
-
-    def within(e):
-        return e <= 2 * tol or e > 0.75 * err_cut or last
-
-    at.ok = within(at.err_pred)
-    if at.ok and sol["scheme"] == "staggered" and p.has_history:
-        kappa_pred = p.kappa_trial.x.array.copy()
-        omega_pred = p.damage_values(kappa_pred)
-
-        def moved():  # from the predictor, so far
-            return p.damage_change(kappa_pred, omega_pred)
-
-        # a step that the passes carry beyond the tolerance is cut at once
-        at.res, at.err, at.passes = s.stagger(target, mode, sol["stagger_tolerance"],
-                                              sol["max_staggers"], at.res, at.err,
-                                              stop=lambda _: not within(moved()))
-        if not at.res.converged:
-            return at
-        # the predictor's error against the converged (implicit) state
-        at.err_pred = moved()
-        at.ok = within(at.err_pred)
-        # passes that do not settle: the same rule
-        settled = at.err <= sol["stagger_tolerance"] or at.err > 0.75 * stag_cut
-        at.by_jump_rule = at.ok and settled and at.err > sol["stagger_tolerance"]
-        if at.by_jump_rule:
-            # a jump that no smaller step resolves: its passes go on at this control to
-            # the state it jumps to (fewer, settled steps)
-            at.res, at.err, more = _finish_jump(s, p, target, mode, sol, at.res, at.err)
-            at.passes += more
-            at.err_pred = moved()
-        at.accepted = at.ok and (settled or last)
-        if at.ok and not at.accepted:
-            at.res.reason = f"staggering error {at.err:.3g} after {at.passes} passes"
-    else:
-        at.accepted = at.ok
-    if not at.ok:
-        at.res.reason = f"predictor error {at.err_pred:.3g}"
-    return at
-
-
-def _opening_phase(gap_test: GapTest, run: GapTestRun) -> str:
-    """Steps under crack-opening or grip control (IMPL-EX or staggered), each cut until
-    :func:`_try_opening_step` takes it; the last of the ligament may go on under grip
-    control (``solver.tail_grip_fraction``)."""
-    p, s = gap_test.problem, gap_test.solver
-    sol, state = gap_test.scene["solver"], run.state
-    if state.mode is None:
-        state.mode = "opening" if sol["control"] == "crack_opening" else "grip"
-    if state.tau is None:  # a fresh start (a restart brings its controller state)
-        state.tau = s.opening() if state.mode == "opening" else s.lam
-        state.dtau = sol["initial_step"]
-    tau, dtau, dtau_prev = state.tau, state.dtau, state.dtau_prev
-    tol = sol["damage_tolerance"]
-    staggered = sol["scheme"] == "staggered" and p.has_history
-    while state.opening_steps < sol["max_steps"]:
-        mode = state.mode
-        w0 = p.w.x.array.copy()
-        lam0 = s.lam
-        # after a step whose passes halving did not settle, unsettled passes are finished
-        # at once (the jump rule) rather than cut first: cutting again only to grow back
-        # locked the step size for the rest of a run (0 kPa, reference scene: 0.05 um)
-        held = state.hold_passes
-        cuts, err_cut, stag_cut, spent = 0, math.inf, (0.0 if held else math.inf), 0
-        while True:
-            at = _try_opening_step(gap_test, tau + dtau, mode,
-                                   0.0 if dtau_prev is None else dtau / dtau_prev,
-                                   dtau * 0.5 < sol["min_step"], err_cut, stag_cut)
-            if at.accepted:
-                break
-            if at.res.converged:
-                if at.ok:
-                    stag_cut = at.err
-                else:
-                    err_cut = at.err_pred
-            spent += at.res.iterations
-            p.set_state_arrays(dict(w=w0))
-            s.lam = lam0
-            cuts += 1
-            dtau *= 0.5 if at.res.converged else 0.25
-            log.debug("step %d cut (%s), step size %.3g", state.step + 1, at.res.reason, dtau)
-            if dtau < sol["min_step"]:
-                if mode == "opening" and state.in_tail(sol["tail_grip_fraction"]):
-                    # the last of the ligament: the opening gauges no longer control the
-                    # path; finish under grip control as the machine does (a drop at fixed
-                    # grip shows where the snap-back could not be followed)
-                    log.warning("tail under grip control from step %d (P = %.3g N)",
-                                state.step, state.P_prev)
-                    state.mode, state.grip_tail_step = "grip", state.step
-                    mode, tau, dtau, dtau_prev = "grip", lam0, sol["initial_step"], None
-                    continue
-                raise SolverStopped(f"step below solver.min_step at {mode} {tau:.4g} m "
-                                    f"({at.res.reason})")
-        res, err, err_pred = at.res, at.err, at.err_pred
-        tau += dtau
-        res.iterations += spent  # the cost of the step, rejected attempts included
-        unsettled = staggered and err > sol["stagger_tolerance"]
-        jump = err_pred > 2 * tol or unsettled
-        P = run.commit("opening", res, err, cuts, at.passes, jump, unsettled)
-        dtau_prev = dtau
-        # the predictor's error sets the next step (staggered: it keeps the passes few)
-        grow = 2.0 if err_pred == 0 else min(2.0, max(0.5, 0.9 * tol / err_pred))
-        dtau = min(sol["max_step"], dtau * grow)
-        state.tau, state.dtau, state.dtau_prev = tau, dtau, dtau_prev
-        state.opening_steps += 1
-        state.hold_passes = at.by_jump_rule and (held or stag_cut < math.inf)
-        run.save_checkpoint()
-        reason = _end_of_step(gap_test, state, P)
-        if reason:
-            return reason
-    raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")
-
-
-def _end_of_step(gap_test: GapTest, state, P: float) -> str | None:
-    """Why the run ends after a converged step at force P, or None: separation (the force
-    below solver.stop_force_fraction of P_max after the peak and a yarn rupture), or the
-    grip travel. Raises SolverStopped where the travel ends a run that could separate."""
-    sol, load, lam = gap_test.scene["solver"], gap_test.scene["loading"], gap_test.solver.lam
-    if state.P_max > 0 and state.step_Pmax < state.step and \
-            P < sol["stop_force_fraction"] * state.P_max and \
-            state.first_rupture is not None:
-        return "separation"
-    if abs(lam) > load["max_grip_travel"]:
-        e = gap_test.model.effects
-        if not (e.yarn_axial_damage or e.yarn_transverse_damage):
-            # intact yarns bridge any crack: separation is impossible, the travel ends it
-            return "grip travel reached"
-        raise SolverStopped(f"grip travel {lam:.4g} m > loading.max_grip_travel "
-                            f"before separation (force {P:.4g} N)")
-    return None
-
-
-def _dissipation_phase(gap_test: GapTest, run: GapTestRun) -> str:
-    """Opening phase under dissipation control (solver.control = "dissipation"): opening
-    control until a step releases solver.release_switch of the ligament's fracture energy,
-    then steps of released secant energy (fem/pathfollow.py), back to opening control where a
-    crack arrests, and the last of the ligament under grip control."""
-    s, sol, state = gap_test.solver, gap_test.scene["solver"], run.state
-    path = DissipationPath(s, gap_test.path_settings, perturb=gap_test.break_symmetry)
-    if state.path is not None:  # a restart
-        path.restore(state.path, run.saved)
-    while state.opening_steps < sol["max_steps"]:
-        opening_n = s.opening()
-        try:
-            out = path.step()
-        except SolverStopped:
-            if path.mode == "grip" or not state.in_tail(sol["tail_grip_fraction"]):
-                raise
-            # the last of the ligament: no control but the grip's finds the path (the
-            # opening gauges are broken through); finish as the testing machine does
-            log.warning("tail under grip control from step %d (P = %.3g N)", state.step,
-                        state.P_prev)
-            state.grip_tail_step = state.step
-            path.to_grip(sol["initial_step"])
-            continue
-        jump = out.mode == "jump"
-        P = run.commit("opening", out.result, 0.0, out.cuts,
-                       control="grip" if jump else out.mode, resolved=not jump, jump=jump)
-        path.accepted(out, s.opening() - opening_n)
-        state.opening_steps += 1
-        state.mode, state.path = path.mode, path.state()
-        run.save_checkpoint(path.trail_arrays())
-        reason = _end_of_step(gap_test, state, P)
-        if reason:
-            return reason
-    raise SolverStopped(f"solver.max_steps = {sol['max_steps']} reached before separation")
