@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from fenics_triad.model import material_point as mp
 from fenics_triad.model.constitutive import Effects
@@ -67,3 +68,39 @@ def test_geometric_switch_stiffens_above_eps_sw():
     Cy = transversely_isotropic(Parameters().yarn).normal[0, 0]
     Cg = transversely_isotropic(Parameters().yarn_geometric).normal[0, 0]
     np.testing.assert_allclose(s, 0.5 * (Cy + Cg) * e, rtol=1e-12)
+
+
+def test_in_plane_triads_see_no_thickness_strain():
+    """triad_thickness_strain "zero" (2D): the triads' stress and damage drive at an H with
+    H_33 are the iso-strain model's at H_33 = 0, in-plane block, while the matrix keeps
+    H_33; and T is still the derivative of the secant energy 1/2 T : H (no damage, no
+    geometric stage), its 33 entry the matrix's alone (finite differences)."""
+    import ufl
+    from ufl_eval import constant, evaluate
+
+    from fenics_triad.model.constitutive import TriadComposite
+
+    eff = Effects(geometric_stage=False)
+    iso = TriadComposite(effects=eff)
+    flat = TriadComposite(effects=eff, triad_thickness_strain="zero")
+    H = np.array([[0.03, 0.01, 0.0], [0.01, 0.05, 0.0], [0.0, 0.0, -0.04]])
+    H0 = H.copy()
+    H0[2, 2] = 0.0
+    Hc, H0c = constant(H), constant(H0)
+    s_flat = evaluate(flat.yarn_stress(Hc))
+    s_iso = evaluate(iso.yarn_stress(H0c))
+    block = np.zeros((3, 3))
+    block[:2, :2] = s_iso[:2, :2]
+    np.testing.assert_allclose(s_flat, block, rtol=1e-12, atol=1e-9)
+    assert abs(s_iso[2, 2]) > 1e-3 * np.abs(s_iso).max()  # a 33 entry was taken out
+    drive = [evaluate(ufl.as_vector(m.driving_strains(c))) for m, c in ((flat, Hc), (iso, H0c))]
+    np.testing.assert_allclose(drive[0][1:], drive[1][1:], rtol=1e-12)  # the triads'
+    np.testing.assert_allclose(evaluate(flat.matrix_stress(Hc)),
+                               evaluate(iso.matrix_stress(Hc)), rtol=1e-12)
+    psi = ufl.variable(Hc)
+    energy = 0.5 * ufl.inner(flat.stress(psi), psi)
+    T = evaluate(flat.stress(Hc))
+    dpsi = evaluate(ufl.diff(energy, psi))
+    np.testing.assert_allclose(dpsi, T, rtol=1e-9, atol=1e-9 * np.abs(T).max())
+    phi_m = flat.params.volume_fraction.matrix
+    assert T[2, 2] == pytest.approx(phi_m * evaluate(flat.matrix_stress(Hc))[2, 2], rel=1e-12)

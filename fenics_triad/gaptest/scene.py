@@ -176,6 +176,9 @@ class ModelSettings:
     thickness_strain: str = _choice("plane_stress", "the thickness strain's hypothesis: "
                                     "T_33 = 0, H_33 = 0, or F_33 = 1 / det F_2D",
                                     "plane_stress", "plane_strain", "incompressible")
+    triad_thickness_strain: str = _choice("matrix", "the H_33 the triads see: the "
+                                          "matrix's (iso-strain), or zero (yarns in the "
+                                          "sheet's plane)", "matrix", "zero")
     dimension: int = _key(2, "", "2 = plane stress (3D solids: material point only, not "
                           "yet here)", choices=(2, 3))
     degree: int = _key(1, "", "Lagrange degree of u (e33 is DG of degree - 1)",

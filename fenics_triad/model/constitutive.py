@@ -21,7 +21,8 @@ from .kinematics import THICKNESS
 from .knit import Triads, plain_jersey
 from .parameters import Parameters, load_parameters
 
-__all__ = ["Effects", "TriadComposite", "geometric_switch", "triad_projections"]
+__all__ = ["TRIAD_THICKNESS_STRAIN", "Effects", "TriadComposite", "geometric_switch",
+           "triad_projections"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,6 +96,15 @@ def _to_global(s, n, m, l):
     return ufl.as_matrix(rows)
 
 
+#: the H_33 a 2D model's triads see (TriadComposite's ``triad_thickness_strain``)
+TRIAD_THICKNESS_STRAIN = ("matrix", "zero")
+
+
+def _in_plane_block(A):
+    """A 3 x 3 tensor's in-plane (12) block, the rest zero."""
+    return ufl.as_matrix([[A[0, 0], A[0, 1], 0], [A[1, 0], A[1, 1], 0], [0, 0, 0]])
+
+
 class TriadComposite:
     """Iso-strain mix of damaged PDMS and K weighted triads of a knit stitch.
 
@@ -115,6 +125,10 @@ class TriadComposite:
             before its laws end) or "opening" (the nominal stress against the opening
             h (lambda - 1), so a fine band opens as far as the calibrated one; the scene's
             default). The same in small strain (docs/model.md, crack band).
+        triad_thickness_strain: in 2D, the H_33 the triads see: "matrix" (the iso-strain
+            mix: the same H as the matrix, the default) or "zero" (the yarns lie in the
+            sheet's plane and its thickness change does not strain them; their stress
+            then does no work on H_33, so T_33 is the matrix's alone).
         band_starts: history name -> the strain from which the band maps that law (None or
             a name left out: the law's onset). :func:`~fenics_triad.material_point.
             crack_row_peak_history` gives the calibrated crack-row point's history at its
@@ -124,7 +138,7 @@ class TriadComposite:
     def __init__(self, params=None, triads: Triads | None = None,
                  effects: Effects = Effects(), plane: bool = True, band_energy="total",
                  band_axis="strain", band_starts: dict | None = None,
-                 thickness: str = "plane_stress"):
+                 thickness: str = "plane_stress", triad_thickness_strain: str = "matrix"):
         if thickness not in THICKNESS:
             raise ValueError(f"thickness: expected one of {THICKNESS}, got {thickness!r}")
         if band_energy not in ("total", "post_onset"):
@@ -139,6 +153,10 @@ class TriadComposite:
         self.effects = effects
         self.plane = plane
         self.thickness = thickness
+        if triad_thickness_strain not in TRIAD_THICKNESS_STRAIN:
+            raise ValueError(f"triad_thickness_strain: expected one of "
+                             f"{TRIAD_THICKNESS_STRAIN}, got {triad_thickness_strain!r}")
+        self.triad_thickness_strain = triad_thickness_strain
         self._C_yar = transversely_isotropic(self.params.yarn)
         self._C_geo = transversely_isotropic(self.params.yarn_geometric)
         t = self.triads
@@ -183,7 +201,8 @@ class TriadComposite:
         """The strains that drive damage: eps_m^+ (13), eps_N (4), eps_T (17) per triad."""
         e = self.effects
         out = [laws.max_principal_strain(H, self.plane)] if e.matrix_damage else []
-        proj = [triad_projections(H, *f) for f in self._frames]
+        Ht = self.triad_strain(H)
+        proj = [triad_projections(Ht, *f) for f in self._frames]
         if e.yarn_axial_damage:
             out += [p[0] for p in proj]
         if e.yarn_transverse_damage:
@@ -231,7 +250,8 @@ class TriadComposite:
         ligament holds x, and z contracts as the matrix would, nu / (1 - nu) of the
         opening strain."""
         nu = self.params.matrix.nu
-        H = np.diag([0.0, 1.0, -nu / (1 - nu)])
+        zz = 0.0 if self._in_plane_triads else -nu / (1 - nu)
+        H = np.diag([0.0, 1.0, zz])
         n, m, l = self._frames[k]
         e_N, e_M, e_L = (float(v @ H @ v) for v in (n, m, l))
         return max(e_N, 0.0) / max(math.hypot(e_M, e_L), 1e-12)
@@ -260,11 +280,23 @@ class TriadComposite:
             return [(1 - alpha) * g + alpha * y for g, y in zip(s_geo, s_yar)]  # eq. (10)
         return s_yar  # eq. (11)
 
+    @property
+    def _in_plane_triads(self) -> bool:
+        return self.plane and self.triad_thickness_strain == "zero"
+
+    def triad_strain(self, H):
+        """The strain the triads see: H, or (2D, ``triad_thickness_strain`` "zero") its
+        in-plane block."""
+        return _in_plane_block(H) if self._in_plane_triads else H
+
     def yarn_stress(self, H, omega_mu=None):
-        """Eq. (12): sigma^yar = sum_mu w_mu sigma^mu."""
+        """Eq. (12): sigma^yar = sum_mu w_mu sigma^mu (of :meth:`triad_strain`; with the
+        in-plane triads, the in-plane block, the part that does work on H)."""
         omega_mu = omega_mu or [None] * len(self.triads)
         w = self.triads.weights
-        return sum(float(w[k]) * self.triad_stress(H, k, omega_mu[k]) for k in range(len(w)))
+        Ht = self.triad_strain(H)
+        s = sum(float(w[k]) * self.triad_stress(Ht, k, omega_mu[k]) for k in range(len(w)))
+        return _in_plane_block(s) if self._in_plane_triads else s
 
     def matrix_stress(self, H, omega_m=None):
         """Eqs. (3), (14): sigma^mat = (1 - omega_m) C^mat : H."""
@@ -292,8 +324,9 @@ class TriadComposite:
         psi_m = 0.5 * phi.matrix * ufl.inner(isotropic_stress(self.params.matrix, H), H)
         w = self.triads.weights
         psi = []
+        Ht = self.triad_strain(H)
         for k, (n, m, l) in enumerate(self._frames):
-            e = triad_projections(H, n, m, l)
+            e = triad_projections(Ht, n, m, l)
             s = self._triad_local_stress(e, k)
             # tensorial shears: sigma : H counts each off-diagonal pair twice
             work = sum(s[a] * e[a] for a in range(3)) + 2 * sum(s[a] * e[a] for a in range(3, 6))
