@@ -366,3 +366,35 @@ def test_band_from_the_peak_keeps_the_crack_row_point_calibrated_to_its_peak():
     pm = mp.PointModel(onset, band=True, measure="hencky")
     w_ref = mp.crack_row_work(pm, 1.0, e_end, n)
     assert r * works["peak"] == pytest.approx(w_ref, rel=0.03)
+
+
+@pytest.mark.parametrize("thickness", ["plane_stress", "plane_strain", "incompressible"])
+def test_crack_row_side_load_ramp_against_hookes_law(thickness):
+    """The side load before the opening (crack_row_path with sigma_xx), PDMS alone in
+    small strain: nominal T_xx = sigma_xx with H_yy = 0, and the strains are Hooke's:
+    T_zz = 0 gives H_xx = (1 - nu^2) s / E, H_zz = -nu (1 + nu) s / E; H_zz = 0 gives
+    H_xx = (1 + nu)(1 - 2 nu) s / (E (1 - nu)); F_zz = 1 / F_xx (incompressible) gives
+    the H_xx at which Hooke's T_xx with that H_zz is s. The opening then starts from
+    that state with H_xx held."""
+    d = P.to_dict()
+    pdms = TriadComposite({**d, "volume_fraction": {"matrix": 1.0, "yarn": 0.0}},
+                          effects=Effects(matrix_damage=False, yarn_axial_damage=False,
+                                          yarn_transverse_damage=False,
+                                          geometric_stage=False), thickness=thickness)
+    E, nu, s = P.matrix.E, P.matrix.nu, 2.0e3
+    H, T = mp.crack_row_path(mp.PointModel(pdms, measure="small"), 1.0, 0.01, 11,
+                             sigma_xx=s, ramp_steps=4)
+    e_xx, e_zz = H[0, 0, 0], H[0, 2, 2]
+    assert H[0, 1, 1] == 0.0 and np.all(H[:, 0, 0] == e_xx)
+    assert T[0, 0, 0] == pytest.approx(s, rel=1e-9)
+    lam, mu = E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+    if thickness == "plane_stress":
+        assert e_xx == pytest.approx((1 - nu**2) * s / E, rel=1e-7)
+        assert e_zz == pytest.approx(-nu * (1 + nu) * s / E, rel=1e-6)
+        assert np.abs(T[:, 2, 2]).max() < 1e-6 * s
+    elif thickness == "plane_strain":
+        assert e_zz == 0.0
+        assert e_xx == pytest.approx((1 + nu) * (1 - 2 * nu) * s / (E * (1 - nu)), rel=1e-9)
+    else:
+        assert e_zz == pytest.approx(1 / (1 + e_xx) - 1, rel=1e-12)
+        assert lam * (e_xx + e_zz) + 2 * mu * e_xx == pytest.approx(s, rel=1e-9)

@@ -20,8 +20,9 @@ from .. import compat
 from .constitutive import Effects, TriadComposite
 from .knit import Triads
 
-__all__ = ["PointModel", "PointResult", "crack_row_cohesive_law", "crack_row_fracture_work",
-           "crack_row_path", "crack_row_peak_history", "crack_row_work", "evaluate"]
+__all__ = ["CrackRowResponse", "PointModel", "PointResult", "crack_row_cohesive_law",
+           "crack_row_fracture_work", "crack_row_path", "crack_row_peak_history",
+           "crack_row_response", "crack_row_work", "evaluate"]
 
 
 @dataclasses.dataclass
@@ -171,10 +172,25 @@ def _strain_of_stretch(lam, measure):
     return {"small": lam - 1, "green": 0.5 * (lam**2 - 1), "hencky": np.log(lam)}[measure]
 
 
-def _plane_stress_point(pm, e, g, e_zz, kappa):
+def _nominal(measure, e):
+    """d eps / d lambda of a uniaxial strain e in ``measure``: T times it is the nominal
+    (first Piola-Kirchhoff) stress of a principal direction."""
+    return {"hencky": np.exp(-e), "green": np.sqrt(1 + 2 * e), "small": np.ones_like(e)}[measure]
+
+
+def _thickness_strain(pm, e_xx, e_yy):
+    """H_zz of the hypotheses that fix it: 0 (plane strain) or F_zz = 1 / (F_xx F_yy)
+    (incompressible; shear's second-order term left out)."""
+    if pm.model.thickness == "plane_strain":
+        return 0.0
+    lam = _stretch_of_strain(np.array([e_xx, e_yy]), pm.measure)
+    return float(_strain_of_stretch(1 / (lam[0] * lam[1]), pm.measure))
+
+
+def _plane_stress_point(pm, e, g, e_zz, kappa, e_xx=0.0):
     """(H, the point's output, H_zz) with T_zz = 0 by Newton on H_zz from ``e_zz``."""
     for _ in range(40):
-        H = np.array([[0.0, g, 0.0], [g, e, 0.0], [0.0, 0.0, e_zz]])
+        H = np.array([[e_xx, g, 0.0], [g, e, 0.0], [0.0, 0.0, e_zz]])
         out = pm(H, kappa)
         if abs(out[8]) < 1e-8 * max(abs(out[4]), 1.0):
             break
@@ -183,34 +199,76 @@ def _plane_stress_point(pm, e, g, e_zz, kappa):
     return H, out, e_zz
 
 
+def _history_of(pm, out):
+    return out[len(out) - pm.model.n_history:].copy()
+
+
+def _side_load_ramp(pm, sigma_xx: float, steps: int):
+    """The gap test's first stage at a crack-row point: the nominal T_xx grows to
+    ``sigma_xx`` in ``steps`` with H_yy = 0 (the grips hold y), H_zz by the thickness
+    hypothesis (plane stress: T_zz = 0, solved with H_xx by Newton, finite-difference
+    Jacobian). Returns (H_xx, H_zz, history) at its end."""
+    kappa = np.zeros(pm.model.n_history)
+    plane_stress = pm.model.thickness == "plane_stress"
+    x = np.zeros(2 if plane_stress else 1)  # H_xx (, H_zz)
+
+    def residual(x, s):
+        e_zz = x[1] if plane_stress else _thickness_strain(pm, x[0], 0.0)
+        out = pm(np.diag([x[0], 0.0, e_zz]), kappa)
+        f = [out[0] * _nominal(pm.measure, x[0]) - s] + ([out[8]] if plane_stress else [])
+        return np.array(f), out, e_zz
+
+    for s in np.linspace(0.0, sigma_xx, steps + 1)[1:]:
+        for _ in range(40):
+            f, out, e_zz = residual(x, s)
+            if abs(f[0]) < 1e-9 * max(abs(s), 1.0) and (
+                    not plane_stress or abs(f[1]) < 1e-8 * max(abs(out[0]), 1.0)):
+                break
+            J = np.empty((x.size, x.size))
+            for j in range(x.size):
+                dx = np.zeros(x.size)
+                dx[j] = 1e-8
+                J[:, j] = (residual(x + dx, s)[0] - f) / 1e-8
+            x = x - np.linalg.solve(J, f)
+        else:
+            raise RuntimeError(f"crack_row_path: no state with nominal T_xx = {s:.4g} Pa")
+        kappa = _history_of(pm, out)
+    return float(x[0]), float(e_zz), kappa
+
+
 def crack_row_path(pm: PointModel, band_ratio: float, e_end: float, n: int,
-                   shear: float = 0.0, history: bool = False):
+                   shear: float = 0.0, history: bool = False, sigma_xx: float = 0.0,
+                   ramp_steps: int = 20):
     """The path of a point of the gap test's crack row: returns (H, T), n x 3 x 3 each
     (and with ``history`` the history vectors, n x n_history).
 
-    H_yy grows from 0 to ``e_end`` in ``n`` steps, H_xx = 0 (the ligament holds it),
-    H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear, docs/model.md, mesh), and H_zz by
-    the model's thickness hypothesis: T_zz = 0 (plane stress, solved by Newton on H_zz),
-    H_zz = 0 (plane strain), or F_zz = 1 / F_yy (incompressible; the shear's second-order
-    term left out); damage is that of a band h / h_ref = ``band_ratio`` (``pm`` built with
-    ``band=True``; without, the model's own law).
+    With ``sigma_xx`` the side load comes first (:func:`_side_load_ramp`: nominal
+    T_xx = sigma_xx, H_yy = 0, in ``ramp_steps``). Then H_yy grows from 0 to ``e_end``
+    in ``n`` steps with H_xx held where the ramp left it (0 without a side load: the
+    ligament holds it), H_xy = shear * H_yy / 2 (a P1 cell's parasitic shear,
+    docs/model.md, mesh), and H_zz by the model's thickness hypothesis: T_zz = 0 (plane
+    stress, solved by Newton on H_zz), H_zz = 0 (plane strain), or F_zz = 1 / (F_xx F_yy)
+    (incompressible; the shear's second-order term left out); damage is that of a band
+    h / h_ref = ``band_ratio`` (``pm`` built with ``band=True``; without, the model's
+    own law).
     """
     pm.band_ratio.value = band_ratio
-    kappa = np.zeros(pm.model.n_history)
-    e_zz = 0.0
+    if sigma_xx:
+        e_xx, e_zz, kappa = _side_load_ramp(pm, sigma_xx, ramp_steps)
+    else:
+        e_xx, e_zz, kappa = 0.0, 0.0, np.zeros(pm.model.n_history)
     Hs, Ts = np.zeros((n, 3, 3)), np.zeros((n, 3, 3))
     Ks = np.zeros((n, kappa.size))
     for i, e in enumerate(np.linspace(0.0, e_end, n)):
         g = 0.5 * shear * e
         if pm.model.thickness == "plane_stress":
-            H, out, e_zz = _plane_stress_point(pm, e, g, e_zz, kappa)
+            H, out, e_zz = _plane_stress_point(pm, e, g, e_zz, kappa, e_xx)
         else:
-            zz = 0.0 if pm.model.thickness == "plane_strain" else _strain_of_stretch(
-                1 / _stretch_of_strain(e, pm.measure), pm.measure)
-            H = np.array([[0.0, g, 0.0], [g, e, 0.0], [0.0, 0.0, zz]])
+            H = np.array([[e_xx, g, 0.0], [g, e, 0.0],
+                          [0.0, 0.0, _thickness_strain(pm, e_xx, e)]])
             out = pm(H, kappa)
         Hs[i], Ts[i] = H, out[:9].reshape(3, 3)
-        kappa = out[len(out) - pm.model.n_history:].copy()
+        kappa = _history_of(pm, out)
         Ks[i] = kappa
     return (Hs, Ts, Ks) if history else (Hs, Ts)
 
@@ -228,9 +286,7 @@ def crack_row_peak_history(model: TriadComposite, measure: str = "hencky", e_end
     # enter, so a model calibrates itself (TriadComposite.start_band_at)
     H, T, K = crack_row_path(PointModel(model, measure=measure), 1.0, e_end, n,
                              history=True)
-    e = H[:, 1, 1]
-    t = T[:, 1, 1] * {"hencky": np.exp(-e), "green": np.sqrt(1 + 2 * e),
-                      "small": np.ones_like(e)}[measure]
+    t = T[:, 1, 1] * _nominal(measure, H[:, 1, 1])
     i = int(np.argmax(t))
     if i == n - 1:
         raise RuntimeError(f"crack_row_peak_history: the traction still rises at H_yy = {e_end}")
@@ -284,3 +340,35 @@ def crack_row_fracture_work(model: TriadComposite, measure: str = "hencky",
     ``model``: :func:`crack_row_work` of its laws as calibrated, for a strain path in
     ``measure``. Times h_ref it is the crack band's fracture energy per crack area."""
     return crack_row_work(PointModel(model, measure=measure), 1.0, e_end, n)
+
+
+@dataclasses.dataclass(frozen=True)
+class CrackRowResponse:
+    """A crack-row point's opening after a side load (:func:`crack_row_response`)."""
+
+    sigma_xx_Pa: float
+    #: the strain the side load's ramp leaves (H_yy = 0 there)
+    H_xx: float
+    H_zz: float
+    #: the largest nominal traction T_yy d eps / d lambda of the opening
+    peak_traction_Pa: float
+    #: int T : dH over the opening, to rupture (J/m^3)
+    work_J_m3: float
+
+
+def crack_row_response(pm: PointModel, sigma_xx: float, e_end: float = 1.5,
+                       n: int = 3001) -> CrackRowResponse:
+    """The calibrated (r = 1) crack-row point of ``pm`` (``PointModel(model,
+    measure=...)``) opened after a side load ``sigma_xx`` (:func:`crack_row_path`): its
+    peak traction and its work to rupture.
+
+    Raises RuntimeError if the point is not broken at H_yy = ``e_end``.
+    """
+    H, T = crack_row_path(pm, 1.0, e_end, n, sigma_xx=sigma_xx)
+    t = T[:, 1, 1] * _nominal(pm.measure, H[:, 1, 1])
+    peak = float(t.max())
+    if T[-1, 1, 1] > 1e-9 * max(peak, 0.0):
+        raise RuntimeError(f"crack_row_response: not broken at H_yy = {e_end} "
+                           f"(T_yy = {T[-1, 1, 1]:.3g} Pa of {peak:.3g})")
+    work = 0.5 * float(np.sum((T[1:] + T[:-1]) * np.diff(H, axis=0)))
+    return CrackRowResponse(float(sigma_xx), float(H[0, 0, 0]), float(H[0, 2, 2]), peak, work)
