@@ -47,7 +47,7 @@ from .output import (
 from .record import EnergyBook, RunState
 from .scene import MeshSettings, Scene
 
-__all__ = ["GapTest", "GapTestRun", "compile_scene", "run_scene"]
+__all__ = ["GapTest", "GapTestRun", "compile_scene", "run_scene", "scene_model"]
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +69,27 @@ def scene_parameters(scene: Scene):
         raise InputError(f"parameters.{e.key}" if params is not None and
                          not isinstance(params, str) else e.key, e.expected,
                          e.source or scene.source) from None
+
+
+def scene_model(scene: Scene, triads=None, params=None) -> TriadComposite:
+    """The scene's model as its gap test uses it: the knit's triads (``triads``, or the
+    paper's plain jersey at the scene's stitch size), merged to ``model.triad_count``,
+    the scene's effects, thickness hypothesis and band settings, the band started at
+    the crack-row point's peak where ``model.band_start`` says so (``params``: the
+    scene's parameters, already read)."""
+    g, m = scene.geometry, scene.model
+    if triads is None:
+        triads = plain_jersey(g.stitch_width, g.stitch_height)
+    if m.triad_count < len(triads):  # fewer triads, merged by weight (cheaper forms)
+        triads = triads.merged(m.triad_count)
+    params = scene_parameters(scene) if params is None else params
+    model = TriadComposite(params, triads, effects_of(scene), plane=True,
+                           band_energy=m.band_energy, band_axis=m.band_axis,
+                           thickness=m.thickness_strain,
+                           triad_thickness_strain=m.triad_thickness_strain)
+    if m.band_start == "peak" and m.crack_band and model.effects.any_damage:
+        model.start_band_at(material_point.crack_row_peak_history(model, m.strain))
+    return model
 
 
 def check_inputs(scene: Scene) -> None:
@@ -95,16 +116,7 @@ class GapTest:
             msh, facets = gap_test_mesh(scene, comm)
         self.mesh, self.facets = msh, facets
         self.h_ref = m.h_ref or g.stitch_width
-        if triads is None:
-            triads = plain_jersey(g.stitch_width, g.stitch_height)
-        if m.triad_count < len(triads):  # fewer triads, merged by weight (cheaper forms)
-            triads = triads.merged(m.triad_count)
-        self.model = TriadComposite(self.params, triads, effects_of(scene), plane=True,
-                                    band_energy=m.band_energy, band_axis=m.band_axis,
-                                    thickness=m.thickness_strain)
-        if m.band_start == "peak" and m.crack_band and self.model.effects.any_damage:
-            self.model.start_band_at(
-                material_point.crack_row_peak_history(self.model, m.strain))
+        self.model = scene_model(scene, triads, self.params)
         ratio = None
         self.coarse = None  # local cells wider than h_ref: their softening is not regularised
         if m.crack_band and self.model.effects.any_damage:
