@@ -14,7 +14,9 @@ a table cannot drift from its files. Result files:
 - ``results/band_cohesive_law.jsonl``: ``benchmarks/band_cohesive_law.py --band-start peak``;
 - ``results/iteration_cost.json``, ``results/jit_cost.json``: those benchmarks;
 - ``results/scaling/ranks_<N>.json``: ``mpirun -n N python benchmarks/scaling.py``;
-- ``results/sweep_cost_quick.json``: ``benchmarks/sweep_cost.py``.
+- ``results/sweep_cost_quick.json``: ``benchmarks/sweep_cost.py``;
+- ``results/crack_parallel_quick/crack_parallel.json``: ``demos/crack_parallel_study.py
+  docs/results/crack_parallel_quick --quick``.
 """
 
 from __future__ import annotations
@@ -238,6 +240,83 @@ def sweep_cost_table(path: Path) -> str:
             f"{d['sigma_xx']} Pa. {caption(runs)}\n")
 
 
+def _trend(v0, v1) -> str:
+    return f"{'rises' if v1 > v0 else 'falls'} {abs(100 * (v1 / v0 - 1)):.1f}%"
+
+
+def _merged_studies(path: Path) -> dict:
+    """A study's result file, or a directory of them (``*/crack_parallel.json``, one
+    per run, e.g. one per hypothesis) as one: hypotheses, cases and points in order."""
+    files = [path] if path.is_file() else sorted(path.glob("*/crack_parallel.json"))
+    if not files:
+        raise FileNotFoundError(f"no crack_parallel.json under {path}")
+    runs = [json.loads(f.read_text()) for f in files]
+    if len({r["scene"] for r in runs}) != 1 or len({tuple(r["overrides"]) for r in runs}) != 1:
+        raise ValueError(f"{path}: the studies' scenes differ")
+    return dict(scene=runs[0]["scene"], runs=[r.get("run") for r in runs],
+                **{k: [x for r in runs for x in r[k]] for k in ("hypotheses", "cases",
+                                                                 "points")})
+
+
+def crack_parallel_table(path: Path) -> str:
+    """The hypotheses x sigma_xx: the specimen's P_max and G_f, recorded and
+    tared, the crack-row point's peak and work, and what each hypothesis's trend is."""
+    d = _merged_studies(path)
+    lines = ["| hypothesis | sigma_xx [kPa] | complete | F0 [N] | P_max [N] | change "
+             "| P_max tared [N] | change | G_f [J/m^2] | change | G_f tared [J/m^2] "
+             "| change |", "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    trends = []
+    for h in d["hypotheses"]:
+        rows = [c for c in d["cases"] if c["hypothesis"] == h]
+        b = rows[0] if rows[0]["sigma_xx_Pa"] == 0 and rows[0]["completed"] else None
+        for c in rows:
+            ref = b if c["completed"] else None  # a stopped case: its figures, no change
+            lines.append(
+                f"| {h} | {c['sigma_xx_Pa'] / 1e3:g} | {'yes' if c['completed'] else 'no'} "
+                f"| {_num(c['F0_N'], '.2f')} | {_num(c['P_max_N'], '.2f')} "
+                f"| {_change(c['P_max_N'], ref and ref['P_max_N'])} "
+                f"| {_num(c['P_max_tared_N'], '.2f')} "
+                f"| {_change(c['P_max_tared_N'], ref and ref['P_max_tared_N'])} "
+                f"| {_num(c['G_f_J_m2'], '.0f')} "
+                f"| {_change(c['G_f_J_m2'], ref and ref['G_f_J_m2'])} "
+                f"| {_num(c['G_f_tared_J_m2'], '.0f')} "
+                f"| {_change(c['G_f_tared_J_m2'], ref and ref['G_f_tared_J_m2'])} |")
+        last = rows[-1]
+        if b is not None and last is not b and b["completed"] and last["completed"]:
+            trends.append((h, last["sigma_xx_Pa"], {
+                k: (b[k], last[k]) for k in ("P_max_N", "G_f_J_m2", "P_max_tared_N",
+                                             "G_f_tared_J_m2")}))
+    lines += ["", "| hypothesis | sigma_xx [kPa] | H_xx after the ramp | H_zz after "
+              "the ramp | peak traction [kPa] | change | work to rupture [kJ/m^3] "
+              "| change |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for h in d["hypotheses"]:
+        rows = [c for c in d["points"] if c["hypothesis"] == h]
+        b = rows[0] if rows[0]["sigma_xx_Pa"] == 0 else None
+        for c in rows:
+            lines.append(
+                f"| {h} | {c['sigma_xx_Pa'] / 1e3:g} | {c['H_xx']:.4f} | {c['H_zz']:.4f} "
+                f"| {c['peak_traction_Pa'] / 1e3:.1f} "
+                f"| {_change(c['peak_traction_Pa'], b and b['peak_traction_Pa'])} "
+                f"| {c['work_J_m3'] / 1e3:.1f} | {_change(c['work_J_m3'], b and b['work_J_m3'])} |")
+    said = []
+    rising = {"recorded": [], "tared": []}
+    for h, s1, t in trends:
+        said.append(f"- {h}, 0 to {s1 / 1e3:g} kPa: P_max {_trend(*t['P_max_N'])} "
+                    f"(tared: {_trend(*t['P_max_tared_N'])}), G_f {_trend(*t['G_f_J_m2'])} "
+                    f"(tared: {_trend(*t['G_f_tared_J_m2'])}).")
+        for keys, how in ((("P_max_N", "G_f_J_m2"), "recorded"),
+                          (("P_max_tared_N", "G_f_tared_J_m2"), "tared")):
+            if all(t[k][1] > t[k][0] for k in keys):
+                rising[how].append(h)
+    said.append("- The paper's trend, P_max and G_f both rising, comes out in the recorded "
+                f"figures for {', '.join(rising['recorded']) or 'no hypothesis'}, and with "
+                f"the pre-load taken off for {', '.join(rising['tared']) or 'no hypothesis'}.")
+    return ("\n".join(lines) + "\n\nThe changes are against each hypothesis's 0 kPa "
+            "case; a case that did not complete gives its figures up to where it stopped, "
+            "and no change. Computed from the table:\n\n" + "\n".join(said)
+            + f"\n\n`{Path(d['scene']).name}`. {caption(d['runs'])}\n")
+
+
 TABLES = {
     "reference_sweep.md": (reference_table, RESULTS / "reference"),
     "curve_cost_quick.md": (curve_cost_table, RESULTS / "curve_cost_quick.json"),
@@ -247,6 +326,8 @@ TABLES = {
     "jit_cost.md": (jit_cost_table, RESULTS / "jit_cost.json"),
     "scaling.md": (scaling_table, RESULTS / "scaling"),
     "sweep_cost_quick.md": (sweep_cost_table, RESULTS / "sweep_cost_quick.json"),
+    "crack_parallel_quick.md": (crack_parallel_table,
+                                RESULTS / "crack_parallel_quick" / "crack_parallel.json"),
 }
 
 

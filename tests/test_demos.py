@@ -137,3 +137,41 @@ def test_custom_knit_demo(tmp_path):
     jersey = json.loads((tmp_path / "jersey" / "summary.json").read_text())
     assert rib["completed"] and jersey["completed"]
     assert rib["P_max_N"] != pytest.approx(jersey["P_max_N"], rel=1e-3)  # the knit matters
+
+
+@pytest.mark.serial
+def test_crack_parallel_study_quick_mode(tmp_path):
+    """Two thickness hypotheses at 0 and 872 kPa on the quick scene: every case is run
+    and kept, the side load pre-loads the held grips (F0 > 0 with it, 0 without), the
+    crack-row point's ramp leaves H_xx > 0, and the docs' generated table states each
+    hypothesis's trend as the figures in the result file give it."""
+    hyp = ["plane_stress", "incompressible"]
+    r = subprocess.run([sys.executable, str(ROOT / "demos" / "crack_parallel_study.py"),
+                        str(tmp_path), "--quick", "--sigma-xx", "0,872e3", "--hypotheses",
+                        ",".join(hyp)], env=ENV, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    d = json.loads((tmp_path / "crack_parallel.json").read_text())
+    assert [(c["hypothesis"], c["sigma_xx_Pa"]) for c in d["cases"]] == [
+        (h, s) for h in hyp for s in (0.0, 872e3)]
+    for c in d["cases"]:
+        s = json.loads((tmp_path / "cases" / c["hypothesis"] / f"sigma_xx_{c['sigma_xx_Pa']:g}"
+                        / "summary.json").read_text())
+        assert s["completed"] and c["G_f_J_m2"] == s["G_f_J_m2"]
+        assert (c["F0_N"] > 0.1) if c["sigma_xx_Pa"] else (abs(c["F0_N"]) < 1e-9)
+    F0 = {c["hypothesis"]: c["F0_N"] for c in d["cases"] if c["sigma_xx_Pa"]}
+    assert F0["incompressible"] != pytest.approx(F0["plane_stress"], rel=1e-3)
+    for p in d["points"]:
+        assert (p["H_xx"] > 0) if p["sigma_xx_Pa"] else (p["H_xx"] == 0.0)
+        assert p["peak_traction_Pa"] > 0 and p["work_J_m3"] > 0
+    assert (tmp_path / "crack_parallel.png").stat().st_size > 10000
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        from make_tables import crack_parallel_table
+    finally:
+        sys.path.pop(0)
+    table = crack_parallel_table(tmp_path / "crack_parallel.json")
+    for h in hyp:
+        a, b = (c for c in d["cases"] if c["hypothesis"] == h)
+        word = "rises" if b["G_f_tared_J_m2"] > a["G_f_tared_J_m2"] else "falls"
+        line = next(x for x in table.splitlines() if x.startswith(f"- {h},"))
+        assert line.split("G_f ")[1].split("(tared: ")[1].startswith(word)

@@ -15,6 +15,7 @@ TYPED_TABLE_HEADERS = {
     "| module | what | paper |",
     "| test | checks | tolerance |",
     "| package | modules | what it holds |",
+    "| hypothesis | H_33 or F_33 | physics |",  # the thickness hypotheses' definitions
 }
 
 
