@@ -125,6 +125,10 @@ if comm.rank == 0:
             ax.plot(s, [x[key + unit] for x in c], "o-", color=colour, label=hypothesis)
             ax.plot(s, [x[key + "_tared" + unit] for x in c], "s--", color=colour,
                     label=f"{hypothesis}, tared")
+            stopped = [x for x in c if not x["completed"]]  # open markers: up to the stop
+            for k, m in ((key + unit, "o"), (key + "_tared" + unit, "s")):
+                ax.plot([x["sigma_xx_Pa"] / 1e3 for x in stopped], [x[k] for x in stopped],
+                        m, color=colour, markerfacecolor="white", linestyle="none")
         axes[2].plot(s, [x["peak_traction_Pa"] / p[0]["peak_traction_Pa"] for x in p],
                      "o-", color=colour, label=f"{hypothesis}: peak")
         axes[2].plot(s, [x["work_J_m3"] / p[0]["work_J_m3"] for x in p], "s:",
@@ -136,7 +140,8 @@ if comm.rank == 0:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     axes[2].legend(fontsize=7)
-    fig.suptitle(f"{scene_file.name}: recorded (solid) and tared (dashed)")
+    fig.suptitle(f"{scene_file.name}: recorded (solid) and tared (dashed); open markers: "
+                 "the case stopped before separation")
     fig.savefig(out / "crack_parallel.png", dpi=120)
     print(json.dumps({"json": str(out / "crack_parallel.json"),
                       "plot": str(out / "crack_parallel.png")}))
