@@ -300,13 +300,18 @@ def crack_row_work(pm: PointModel, band_ratio: float, e_end: float, n: int,
 
     Raises RuntimeError if the point is not broken at the end.
     """
-    H, T = crack_row_path(pm, band_ratio, e_end, n, shear)
-    work = 0.5 * float(np.sum((T[1:] + T[:-1]) * np.diff(H, axis=0)))
+    return _work_to_rupture(*crack_row_path(pm, band_ratio, e_end, n, shear),
+                            "crack_row_work")
+
+
+def _work_to_rupture(H, T, caller: str) -> float:
+    """int T : dH along a crack-row path by the trapezoid; RuntimeError (naming
+    ``caller``) if T_yy has not fallen to zero at its end."""
     peak = max(float(T[:, 1, 1].max()), 0.0)
     if T[-1, 1, 1] > 1e-9 * peak:
-        raise RuntimeError(f"crack_row_work: not broken at H_yy = {e_end} "
+        raise RuntimeError(f"{caller}: not broken at H_yy = {H[-1, 1, 1]:.3g} "
                            f"(T_yy = {T[-1, 1, 1]:.3g} Pa of {peak:.3g})")
-    return work
+    return 0.5 * float(np.sum((T[1:] + T[:-1]) * np.diff(H, axis=0)))
 
 
 def crack_row_cohesive_law(pm: PointModel, pm_elastic: PointModel, band_ratio: float,
@@ -365,10 +370,6 @@ def crack_row_response(pm: PointModel, sigma_xx: float, e_end: float = 1.5,
     Raises RuntimeError if the point is not broken at H_yy = ``e_end``.
     """
     H, T = crack_row_path(pm, 1.0, e_end, n, sigma_xx=sigma_xx)
-    t = T[:, 1, 1] * _nominal(pm.measure, H[:, 1, 1])
-    peak = float(t.max())
-    if T[-1, 1, 1] > 1e-9 * max(peak, 0.0):
-        raise RuntimeError(f"crack_row_response: not broken at H_yy = {e_end} "
-                           f"(T_yy = {T[-1, 1, 1]:.3g} Pa of {peak:.3g})")
-    work = 0.5 * float(np.sum((T[1:] + T[:-1]) * np.diff(H, axis=0)))
+    work = _work_to_rupture(H, T, "crack_row_response")
+    peak = float((T[:, 1, 1] * _nominal(pm.measure, H[:, 1, 1])).max())
     return CrackRowResponse(float(sigma_xx), float(H[0, 0, 0]), float(H[0, 2, 2]), peak, work)
