@@ -59,8 +59,8 @@ class PathSettings:
     release_cap: float
     switch_release: float
     target_iterations: int = 4
-    #: Newton iterations before a step is cut
-    max_iterations: int = 16
+    #: Newton iterations of an attempt before it is cut
+    max_iterations: int = 10
     growth: float = 1.25
     cut: float = 0.5
     #: a dissipation step whose grip moves more than this times the largest of its last

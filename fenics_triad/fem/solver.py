@@ -236,7 +236,7 @@ class BorderedNewton:
         self.release_rtol = release_rtol
         self.max_flips, self.history_tolerance = max_flips, history_tolerance
         self.accept_mismatch, self.max_rounds = accept_mismatch, max_rounds
-        self.lam = 0.0
+        self._lam = 0.0
         problem.set_grip(grip_dofs)
         self.grip_dofs = grip_dofs
         self.c = constraint
@@ -266,12 +266,21 @@ class BorderedNewton:
 
     def state(self) -> tuple[np.ndarray, float]:
         """(a copy of the unknowns, the grip's displacement lambda)."""
-        return self.p.unknowns_array(), self.lam
+        return self.p.unknowns_array(), self._lam
+
+    @property
+    def lam(self) -> float:
+        """The grip's displacement lambda (m)."""
+        return self._lam
+
+    def set_grip_displacement(self, lam: float) -> None:
+        """Set lambda alone (the unknowns stay: a state restored in parts)."""
+        self._lam = float(lam)
 
     def set_state(self, w: np.ndarray, lam: float) -> None:
         """Set the unknowns and lambda, as :meth:`state` gave them."""
         self.p.set_unknowns(w)
-        self.lam = lam
+        self._lam = lam
 
     def reaction(self) -> float:
         """Force on the moving grip per unit thickness: the residual's action on g."""
@@ -309,7 +318,7 @@ class BorderedNewton:
     def _gap(self, target: float, mode: str) -> tuple[float, float]:
         """(constraint value - target, its scale)."""
         if mode == "grip":
-            return self.lam - target, max(abs(target), 1e-12)
+            return self._lam - target, max(abs(target), 1e-12)
         if mode == "opening":
             return self.opening() - target, max(abs(target), 1e-12)
         return self.released() - target, abs(target)
@@ -530,13 +539,13 @@ class BorderedNewton:
         unloading and back); the merit's test shortens those.
         """
         w0 = w.copy()
-        lam0, a = self.lam, 1.0
+        lam0, a = self._lam, 1.0
         fallback = None  # the first valid trial, if no trial passes the merit's test
         for _ in range(backtracks + 1):
             w.axpy(a, self.d2)
             if dlam:
                 w.axpy(a * dlam, self.d1)
-            self.lam = lam0 + a * dlam
+            self._lam = lam0 + a * dlam
             w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             self._assemble_residual()
             if np.isfinite(self.b.norm()) and self.p.min_jacobian() > 0:
@@ -551,12 +560,12 @@ class BorderedNewton:
             w.axpy(fallback, self.d2)
             if dlam:
                 w.axpy(fallback * dlam, self.d1)
-            self.lam = lam0 + fallback * dlam
+            self._lam = lam0 + fallback * dlam
             w.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             self._assemble_residual()
             w0.destroy()
             return True
-        self.lam = lam0
+        self._lam = lam0
         w0.destroy()
         return False
 

@@ -149,5 +149,5 @@ def restore(data: dict, gap_test, run) -> None:
     run.restore(json.loads(str(data["meta"])),
                 {k: v for k, v in data.items() if k.startswith(("saved_", "cells_"))})
     problem.set_state_arrays({k: data[k] for k in problem.state_arrays()})
-    solver.lam = float(data["lam"])
+    solver.set_grip_displacement(float(data["lam"]))
     gap_test.sigma_scale.value = float(data["sigma_scale"])

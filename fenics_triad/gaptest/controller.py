@@ -55,7 +55,7 @@ def _finish_jump(solver, problem, target, mode, sol, res, err):
     if more.converged:
         return more, err_more, passes
     problem.set_state_arrays(dict(w=start["w"], kappa_trial=start["kappa_trial"]))
-    solver.lam = lam
+    solver.set_grip_displacement(lam)
     problem.update()
     res.iterations = more.iterations  # the failed passes were spent all the same
     return res, err, passes

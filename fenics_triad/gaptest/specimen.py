@@ -192,8 +192,11 @@ class GapTest:
                             switch_release=min(sol.release_switch * ligament,
                                                0.5 * sol.release_step * cell),
                             target_iterations=sol.target_iterations,
+                            # an attempt 6 iterations past the target is cut: the
+                            # rare one that converges later saves less than the
+                            # failures that go on cost (docs/numerics.md)
                             max_iterations=min(sol.max_iterations,
-                                               4 * sol.target_iterations))
+                                               sol.target_iterations + 6))
 
     def _boundary_conditions(self):
         W, f = self.problem.W, self.facets
