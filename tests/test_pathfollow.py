@@ -486,6 +486,32 @@ def test_a_step_cut_max_cuts_times_ends_in_the_jump_once(snaps, monkeypatch):
         assert out.size == pytest.approx(0.2 / 8)
 
 
+def test_an_opening_step_refused_for_its_release_is_taken_where_nothing_else_is():
+    """DissipationPath: an opening step that releases more than release_cap hands over to
+    dissipation control; where that finds no state down to its floor, the opening step
+    handed back is taken after all (a converged state), not refused again and ended in
+    the jump."""
+    from fenics_triad.fem.pathfollow import DissipationPath, PathSettings
+
+    settings = PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0, switch_release=1e-3,
+                            max_cuts=100)
+    floor = int(np.ceil(np.log2(settings.release_cap / (1e-2 * settings.switch_release))))
+    solver = _ScriptedSolver([(True, 3, 5.0)] + [(False, 10, None)] * floor
+                             + [(True, 4, 5.0)])
+    path = DissipationPath(solver, settings)
+    out = path.step()
+    assert [m for m, _ in solver.holds] == ["opening"] + ["dissipation"] * floor + ["opening"]
+    assert not solver.script
+    assert out.mode == "opening" and out.released == 5.0 and out.size == 1e-5
+    assert out.result.iterations == 3 + 10 * floor + 4 and out.cuts == floor + 1
+    path.accepted(out, 1e-5)
+    assert path.mode == "dissipation" and path.sizes["dissipation"] == settings.release_cap
+    # without dissipation control's failure in between, the same step is refused
+    solver = _ScriptedSolver([(True, 3, 5.0), (True, 2, 0.5)])
+    out = DissipationPath(solver, settings).step()
+    assert out.mode == "dissipation" and out.cuts == 1 and out.released == 0.5
+
+
 @pytest.mark.parametrize("hold", [False, True])
 def test_points_that_cycle_follow_their_drive_or_are_held(hold):
     """HistoryBounds: a component that turns between loading and unloading twice follows

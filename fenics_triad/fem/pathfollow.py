@@ -59,8 +59,11 @@ class PathSettings:
     release_cap: float
     switch_release: float
     target_iterations: int = 4
-    #: Newton iterations of an attempt before it is cut
-    max_iterations: int = 10
+    #: an attempt is cut once it has taken this many iterations more than the target
+    #: (at most ``max_iterations``): the rare one that converges later saves less than
+    #: the failures that go on cost
+    attempt_margin: int = 6
+    max_iterations: int = 40
     growth: float = 1.25
     cut: float = 0.5
     #: a dissipation step whose grip moves more than this times the largest of its last
@@ -75,6 +78,11 @@ class PathSettings:
                              f"got {self}")
         if not (0 < self.switch_release < self.release_cap):
             raise ValueError(f"PathSettings: need 0 < switch_release < release_cap, got {self}")
+
+    @property
+    def attempt_limit(self) -> int:
+        """Newton iterations of an attempt before it is cut."""
+        return min(self.max_iterations, self.target_iterations + self.attempt_margin)
 
 
 @dataclasses.dataclass
@@ -146,6 +154,10 @@ class DissipationPath:
         (w_n, lam_n), c_n = solver.state(), solver.opening()
         cuts, spent, perturbed, handovers, held = 0, 0, False, 0, False
         jump_tried = False
+        # an opening step refused for its release, after which dissipation control found
+        # no state either: the refused step is taken after all (a converged state, not
+        # a jump), coarser than release_cap
+        refused_release = False
         while True:
             mode, size = self.mode, self.sizes[self.mode]
             if mode == "dissipation":
@@ -156,13 +168,15 @@ class DissipationPath:
             # points that cycle between loading and unloading are held at kappa_n under
             # dissipation control, and under the others once a solve of the step failed
             hold = held or mode == "dissipation"
-            res = solver.solve(target, mode, max_iterations=st.max_iterations, hold=hold)
+            res = solver.solve(target, mode, max_iterations=st.attempt_limit, hold=hold)
             spent += res.iterations
             released = solver.released() if res.converged and problem.has_history else 0.0
             refused = False
             if res.converged:
-                res.reason = self._refusal(mode, size, lam_n, released)
+                waive = refused_release and handovers >= 2
+                res.reason = self._refusal(mode, size, lam_n, released, waive)
                 res.converged, refused = not res.reason, bool(res.reason)
+                refused_release |= mode == "opening" and refused
             if res.converged:
                 problem.update()
                 res.iterations = spent
@@ -225,7 +239,7 @@ class DissipationPath:
         history = problem.kappa_old.x.array.copy()
         omega = start = problem.damage_values(history)
         for _ in range(passes):
-            res = solver.solve(lam_n, "grip", max_iterations=self.settings.max_iterations,
+            res = solver.solve(lam_n, "grip", max_iterations=self.settings.attempt_limit,
                           history=history)
             spent += res.iterations
             if not res.converged:
@@ -270,11 +284,15 @@ class DissipationPath:
             return "stop"
         return None
 
-    def _refusal(self, mode, size, lam_n, released) -> str:
-        """Why a converged step is not taken ("" if it is)."""
+    def _refusal(self, mode, size, lam_n, released, waive_release=False) -> str:
+        """Why a converged step is not taken ("" if it is). ``waive_release``: an opening
+        step may release more than ``release_cap``."""
         st = self.settings
         if mode == "opening" and released > st.release_cap:
-            return f"the opening step released {released:.3g} > release_cap"
+            if not waive_release:
+                return f"the opening step released {released:.3g} > release_cap"
+            log.info("an opening step releasing %.3g (%.3gx release_cap) taken: dissipation "
+                     "control found no state from here", released, released / st.release_cap)
         if mode == "dissipation" and self._travel and size > 2 * st.switch_release:
             recent = np.abs(np.diff(self._travel[-6:]))
             jump = abs(self.solver.lam - lam_n)

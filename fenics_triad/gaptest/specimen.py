@@ -192,11 +192,7 @@ class GapTest:
                             switch_release=min(sol.release_switch * ligament,
                                                0.5 * sol.release_step * cell),
                             target_iterations=sol.target_iterations,
-                            # an attempt 6 iterations past the target is cut: the
-                            # rare one that converges later saves less than the
-                            # failures that go on cost (docs/numerics.md)
-                            max_iterations=min(sol.max_iterations,
-                                               sol.target_iterations + 6))
+                            max_iterations=sol.max_iterations)
 
     def _boundary_conditions(self):
         W, f = self.problem.W, self.facets
