@@ -9,9 +9,7 @@ prints one JSON object as its last stdout line: the first run's completed, n_ste
 n_newton, n_factorisations, n_unstable_jumps, wall_s, P_max_N, G_f_J_m2, W_J and the
 halved run's P_max_N_halved, G_f_J_m2_halved, W_J_halved (their difference is the
 method's own error). ``--compare`` adds ``schemes``: the same figures for IMPL-EX alone
-and for the staggered scheme under crack-opening control, on the same scene. Every run
-takes the Newton tolerance of the scene (the quick scene: the reference scene's; ``rtol``
-in the JSON).
+and for the staggered scheme under crack-opening control, on the same scene.
 """
 
 from __future__ import annotations
@@ -40,14 +38,6 @@ SCHEMES = {
 }
 
 
-def tolerance(scene_file=None) -> list[str]:
-    """The override of Newton's tolerance every run takes: the scene's own, and for the
-    quick scene (IMPL-EX by default) the reference scene's, with which dissipation control
-    was set up."""
-    rtol = load_scene(scene_file or ROOT / "demos" / "gap_test.toml").solver.rtol
-    return [f"solver.rtol={rtol!r}"]
-
-
 def _run(scene_file, overrides, out: Path, comm) -> dict:
     s = run_scene(load_scene(scene_file, overrides), out, comm)
     return {k: s[k] for k in KEYS}
@@ -65,18 +55,15 @@ def main(argv=None):
     comm = MPI.COMM_WORLD
     tmp = tempfile.TemporaryDirectory() if a.out is None else None
     root = Path(comm.bcast(a.out or tmp.name, root=0))
-    rtol = tolerance(a.scene)
-    overrides = DISSIPATION + rtol
-    base = load_scene(scene_file, overrides).solver
+    base = load_scene(scene_file, DISSIPATION).solver
     halved = [f"solver.release_step={base.release_step / 2!r}",
               f"solver.target_iterations={max(1, base.target_iterations // 2)}"]
-    result = dict(scene=scene_file, rtol=base.rtol,
-                  **_run(scene_file, overrides, root / "dissipation", comm))
-    h = _run(scene_file, overrides + halved, root / "dissipation_halved", comm)
+    result = dict(scene=scene_file, **_run(scene_file, DISSIPATION, root / "dissipation", comm))
+    h = _run(scene_file, DISSIPATION + halved, root / "dissipation_halved", comm)
     result.update({f"{k}_halved": h[k] for k in ("completed", "n_steps", "n_newton", "wall_s",
                                                  "P_max_N", "G_f_J_m2", "W_J")})
     if a.compare:
-        result["schemes"] = {name: _run(scene_file, over + rtol, root / name, comm)
+        result["schemes"] = {name: _run(scene_file, over, root / name, comm)
                              for name, over in SCHEMES.items()}
     if comm.rank == 0:
         print(json.dumps(dict(result, run=run_info(comm))))

@@ -4,13 +4,13 @@ dissipation control at nearby sigma_xx.
     python benchmarks/path_spread.py [--quick] [--scene FILE] [--sigma-xx PA,PA,...]
 
 Runs the scene (default the reference one; ``--quick``: the quick scene) under
-dissipation control as ``curve_cost.py`` does (its Newton tolerance too), once per
-sigma_xx (default 0, 100, 200, 300 and 384 kPa), and prints one JSON object as its last
-stdout line: per case the figures of ``curve_cost.py`` (completed, n_steps, n_newton,
-..., P_max_N, G_f_J_m2), and the spread of n_newton (min, max, max/min). Where a step
-lands against the cells' ruptures decides which steps fail and are cut, and that changes
-from case to case: a difference in n_newton between two single runs says little until it
-exceeds this spread.
+dissipation control as ``curve_cost.py`` does, once per sigma_xx (default 0, 100, 200,
+300 and 384 kPa), and prints one JSON object as its last stdout line: per case the
+figures of ``curve_cost.py`` (completed, n_steps, n_newton, ..., P_max_N, G_f_J_m2),
+and the spread of n_newton (min, max, max/min). Where a step lands against the cells'
+ruptures decides which steps fail and are cut, and that changes from case to case: a
+difference in n_newton between two single runs says little until it exceeds this
+spread.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from curve_cost import DISSIPATION, KEYS, ROOT, tolerance
+from curve_cost import DISSIPATION, KEYS, ROOT
 
 from fenics_triad.gaptest.output import run_info
 from fenics_triad.gaptest.scene import load_scene
@@ -43,7 +43,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(comm.bcast(tmp, root=0))
         for k, v in enumerate(float(x) for x in a.sigma_xx.split(",")):
-            over = [*DISSIPATION, *tolerance(a.scene), f"loading.sigma_xx={v!r}"]
+            over = [*DISSIPATION, f"loading.sigma_xx={v!r}"]
             s = run_scene(load_scene(scene_file, over), root / str(k), comm)
             cases.append(dict(sigma_xx_Pa=v, **{key: s[key] for key in KEYS}))
         comm.Barrier()
