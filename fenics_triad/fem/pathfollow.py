@@ -21,7 +21,9 @@ points that turn between loading and unloading twice are held at kappa_n (under 
 other controls only once a solve of the step has failed; HistoryBounds). A failed solve
 is cut by ``cut``; below ``switch_release`` a dissipation step gives way to opening
 control (nothing releases there any more: an arrested crack reloads), and an opening
-step that releases more than ``release_cap`` is cut and handed back. A dissipation step
+step that releases more than ``release_cap`` is cut and handed back; if dissipation
+control then finds no state down to its floor, that opening step is taken when it comes
+back (a converged state that releases more than the cap, rather than a jump). A dissipation step
 whose grip moves more than 4x the largest of its last five is refused as well: it has
 left the path for another branch (an unloaded specimen whose compressed cells damage,
 eq. 17 squaring their strains), which a smaller step does not reach.
