@@ -666,6 +666,28 @@ def test_a_stopped_run_reports_its_tangent_s_critical_mode(tmp_path):
 
 
 @pytest.mark.serial
+def test_the_critical_mode_is_the_tangent_of_continued_loading(tmp_path):
+    """At a converged state a loading point's drive equals kappa_n to round-off, so the
+    branch of max(kappa_n, drive) its tangent takes is round-off's choice unless the
+    critical mode says which: the mode is the same whichever side of kappa_n the drive
+    lies on (by 1e-13), and it is the stopped run's. (Taken from round-off, the
+    eigenvalue differed by 1e-5 between the sides, and between serial and 2 ranks.)"""
+    from fenics_triad.gaptest import checkpoint
+    from fenics_triad.gaptest.specimen import GapTest, _critical_mode
+
+    scene = load_scene(QUICK, DISSIPATION + ["solver.max_steps=12"])
+    s = run_scene(scene, tmp_path / "stop", MPI.COMM_SELF)
+    data = checkpoint.read(tmp_path / "stop", scene, MPI.COMM_SELF)
+    gap_test = GapTest(scene, MPI.COMM_SELF)
+    ratios = [_critical_mode(gap_test, dict(w=data["saved_w"],
+                                            kappa=data["saved_kappa"] * (1 + shift))).ratio
+              for shift in (-1e-13, 1e-13)]
+    gap_test.solver.destroy()
+    assert ratios[0] == pytest.approx(ratios[1], rel=1e-9)
+    assert ratios[0] == pytest.approx(s["stop_mode"]["ratio"], rel=1e-9)
+
+
+@pytest.mark.serial
 def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     """The quick scene at 0 kPa: to separation with no unstable jump, the grip travelling
     back where the path snaps back, the two crack tips no more than two band cells apart

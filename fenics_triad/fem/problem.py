@@ -503,6 +503,16 @@ class TriadProblem:
         self.kappa_lower.x.array[mask] = -self.UNBOUNDED
         self.kappa_upper.x.array[mask] = self.UNBOUNDED
 
+    def follow_loading_surface(self, rtol: float = 1e-9) -> None:
+        """Let the components whose drive is within ``rtol`` of kappa_n (or above) follow
+        it; held components stay held. At a converged state a loading point's drive
+        equals kappa_n to round-off, so which branch of max(kappa_n, drive) its tangent
+        takes would be round-off's choice, and the partition's. This takes the loading
+        branch there: the tangent of continued loading."""
+        held, _ = self.history_mode()
+        kn = self.kappa_old.x.array
+        self.follow_history(~held & (self.drive_values() >= kn - rtol * np.abs(kn)))
+
     def history_mode(self) -> tuple[np.ndarray, np.ndarray]:
         """(held, following) masks of the components whose bounds are set."""
         lo, up = self.kappa_lower.x.array, self.kappa_upper.x.array

@@ -664,14 +664,16 @@ class GapTestRun:
 
 
 def _critical_mode(gap_test: GapTest, saved: dict):
-    """The tangent's critical mode at the last converged state of an implicit run (None
-    for the other schemes, whose forms hold a history of their own, or before a step)."""
+    """The tangent's critical mode at the last converged state of an implicit run, with
+    every point on its loading surface loading (None for the other schemes, whose forms
+    hold a history of their own, or before a step)."""
     problem = gap_test.problem
     if problem.scheme != "implicit" or not saved:
         return None
     problem.set_state_arrays(dict(w=saved["w"], kappa_old=saved.get("kappa")))
     if problem.has_history:
         problem.free_history()
+        problem.follow_loading_surface()
     return gap_test.solver.critical_mode()
 
 
