@@ -398,6 +398,7 @@ class _ScriptedSolver:
 
     def __init__(self, script):
         self.script, self.holds, self.lam, self.c = list(script), [], 0.0, object()
+        self.limits = []  # the max_iterations each solve was given
         self._released = 0.0
         self.p = _ScriptedProblem()
 
@@ -406,6 +407,7 @@ class _ScriptedSolver:
 
         converged, iterations, released = self.script.pop(0)
         self.holds.append((mode, hold))
+        self.limits.append(max_iterations)
         self._released = released if released is not None else target
         return NewtonResult(converged, iterations, 0.0, "" if converged else "no convergence")
 
@@ -453,16 +455,17 @@ def test_dissipation_steps_hold_cycling_points_from_their_first_solve():
 
 @pytest.mark.parametrize("snaps", [True, False])
 def test_a_step_cut_max_cuts_times_ends_in_the_jump_once(snaps, monkeypatch):
-    """DissipationPath: a dissipation step that fails max_cuts times ends in the unstable
-    jump (fixed-point passes at the grip's place) with every attempt's iterations; where
+    """DissipationPath: a dissipation step that fails max_cuts times at the attempt limit,
+    and again max_cuts times with attempts of max_iterations, ends in the unstable jump
+    (fixed-point passes at the grip's place) with every attempt's iterations; where
     nothing snaps there (the jump gives nothing) the step goes on being cut, and the jump
     is not tried again."""
     from fenics_triad.fem.pathfollow import DissipationPath, PathSettings, StepOutcome
     from fenics_triad.fem.solver import NewtonResult
 
-    failures = [(False, 16, None)] * 2
+    failures = [(False, 16, None)] * 2 + [(False, 40, None)] * 2
     solver = _ScriptedSolver([(True, 3, 0.2)] + failures
-                             + ([] if snaps else [(False, 16, None), (True, 5, None)]))
+                             + ([] if snaps else [(False, 40, None), (True, 5, None)]))
     settings = PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0, switch_release=1e-3,
                             max_cuts=2)
     path = DissipationPath(solver, settings)
@@ -477,13 +480,56 @@ def test_a_step_cut_max_cuts_times_ends_in_the_jump_once(snaps, monkeypatch):
     path.accepted(path.step(), 1e-5)
     assert path.mode == "dissipation"
     out = path.step()
-    assert jumps == [(32, 2)] and not solver.script
+    assert jumps == [(112, 2)] and not solver.script
+    assert solver.limits[1:5] == [10, 10, 40, 40]
     if snaps:
         assert out.mode == "jump" and out.released == 0.05
         assert path.mode == "dissipation" and path.sizes["dissipation"] == 1e-3
     else:
-        assert out.mode == "dissipation" and out.cuts == 3 and out.result.iterations == 53
+        assert out.mode == "dissipation" and out.cuts == 3 and out.result.iterations == 157
         assert out.size == pytest.approx(0.2 / 8)
+
+
+def test_a_step_no_control_finds_within_the_attempt_limit_is_tried_patiently():
+    """DissipationPath: where every control has been cut to its floor with attempts of
+    attempt_limit iterations, the step is tried again from its start with attempts of
+    max_iterations (a Newton cycle about the tolerance can take more to leave), and the
+    following steps too, until one converges within the attempt limit at its first
+    attempt; only then are attempts cut at attempt_limit again."""
+    from fenics_triad.errors import SolverStopped
+    from fenics_triad.fem.pathfollow import DissipationPath, PathSettings
+
+    settings = PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0, switch_release=1e-3,
+                            max_cuts=100)
+
+    def in_dissipation():
+        solver = _ScriptedSolver([(True, 3, 0.2)])
+        path = DissipationPath(solver, settings)
+        path.accepted(path.step(), 1e-5)
+        assert path.mode == "dissipation" and path.sizes["dissipation"] == 0.2
+        path._jump = lambda *args: None  # nothing snaps
+        solver.limits.clear()
+        return solver, path
+
+    # nothing converges: dissipation cut to its floor, opening to its, and so on (4
+    # changes of control), then all of it again with the longer attempts, then the stop
+    solver, path = in_dissipation()
+    solver.script = [(False, 10, None)] * 400
+    with pytest.raises(SolverStopped):
+        path.step()
+    short = solver.limits.count(10)
+    assert short > 8 and solver.limits == [10] * short + [40] * short
+    solver, path = in_dissipation()
+    solver.script = [(False, 10, None)] * short + [(True, 16, None), (True, 12, None),
+                                                    (True, 3, None), (True, 3, None)]
+    out = path.step()
+    assert solver.limits == [10] * short + [40]
+    assert out.mode == "dissipation" and out.size == 0.2 and out.cuts == 0
+    path.accepted(out, 1e-6)
+    for limit in (40, 40, 10):  # a step past the limit stays patient, one within it not
+        path.accepted(path.step(), 1e-6)
+        assert solver.limits[-1] == limit
+    assert not solver.script
 
 
 def test_an_opening_step_refused_for_its_release_is_taken_where_nothing_else_is():

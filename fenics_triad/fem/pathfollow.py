@@ -121,12 +121,15 @@ class DissipationPath:
         self.last_opening = settings.initial_step  # the last positive opening increment
         self._trail: list[tuple[np.ndarray, float, float]] = []  # dissipation steps
         self._travel: list[float] = []  # grip positions of recent steps
+        # patient: attempts run to max_iterations, not attempt_limit (a hard stretch)
+        self._patient = False
 
     # -- the controller's state (checkpoints) ------------------------------------------
     def state(self) -> dict:
         """JSON-able controller state (the predictor's trail goes with the arrays)."""
         return dict(mode=self.mode, sizes=dict(self.sizes), last_opening=self.last_opening,
-                    travel=list(self._travel), trail_sizes=[t[2] for t in self._trail],
+                    travel=list(self._travel), patient=self._patient,
+                    trail_sizes=[t[2] for t in self._trail],
                     trail_lams=[t[1] for t in self._trail])
 
     def trail_arrays(self) -> dict:
@@ -137,8 +140,18 @@ class DissipationPath:
         """Take up the controller's state and trail as a checkpoint kept them."""
         self.mode, self.sizes = state["mode"], dict(state["sizes"])
         self.last_opening, self._travel = state["last_opening"], list(state["travel"])
+        self._patient = bool(state.get("patient", False))
         self._trail = [(np.asarray(arrays[f"trail{k}"]), lam, size) for k, (lam, size)
                        in enumerate(zip(state["trail_lams"], state["trail_sizes"]))]
+
+    @property
+    def attempt_limit(self) -> int:
+        """Newton iterations of an attempt before it is cut: the settings'
+        ``attempt_limit``, or ``max_iterations`` along a hard stretch of the path (from
+        a step that found no state within the former to one that converges within it
+        at its first attempt)."""
+        st = self.settings
+        return st.max_iterations if self._patient else st.attempt_limit
 
     def to_grip(self, step: float) -> None:
         """Go on under grip control with steps from ``step`` (the tail)."""
@@ -154,6 +167,7 @@ class DissipationPath:
         than three times."""
         problem, solver, st = self.problem, self.solver, self.settings
         (w_n, lam_n), c_n = solver.state(), solver.opening()
+        entry = (self.mode, dict(self.sizes))
         cuts, spent, perturbed, handovers, held = 0, 0, False, 0, False
         jump_tried = False
         # an opening step refused for its release, after which dissipation control found
@@ -170,7 +184,7 @@ class DissipationPath:
             # points that cycle between loading and unloading are held at kappa_n under
             # dissipation control, and under the others once a solve of the step failed
             hold = held or mode == "dissipation"
-            res = solver.solve(target, mode, max_iterations=st.attempt_limit, hold=hold)
+            res = solver.solve(target, mode, max_iterations=self.attempt_limit, hold=hold)
             spent += res.iterations
             released = solver.released() if res.converged and problem.has_history else 0.0
             refused = False
@@ -204,6 +218,10 @@ class DissipationPath:
             cuts += 1
             self.sizes[mode] = size * st.cut
             log.debug("%s step %.3g cut (%s)", mode, size, res.reason)
+            if cuts >= st.max_cuts and not jump_tried and not self._patient:
+                self._be_patient(entry)  # before the jump
+                cuts, perturbed, handovers, held, refused_release = 0, False, 0, False, False
+                continue
             if cuts >= st.max_cuts and not jump_tried:
                 # a snap that traced steps resolve takes a few cuts to reach; one that
                 # none resolves would take every size and both controls down to their
@@ -216,6 +234,11 @@ class DissipationPath:
             if handover is None:
                 continue
             handovers += 1
+            if (handover == "stop" or handovers > 3) and not self._patient:
+                self._be_patient(entry)  # before the stop
+                cuts, perturbed, handovers, held, refused_release = 0, False, 0, False, False
+                jump_tried = False
+                continue
             if handover == "stop" or handovers > 3:
                 out = None if jump_tried else self._jump(w_n, lam_n, spent, cuts)
                 if out is None:
@@ -223,6 +246,17 @@ class DissipationPath:
                                         f" {handovers} changes of control in the step)")
                 return self._after_jump(out)
             self.mode = handover
+
+    def _be_patient(self, entry) -> None:
+        """No state found with attempts cut at ``attempt_limit``: the step again from its
+        start (``entry``: the control and sizes it began with), each attempt taken to
+        ``max_iterations``, before the jump or the stop. Near a kink Newton can cycle
+        about the tolerance for more iterations than the limit before it leaves."""
+        st = self.settings
+        log.info("no control finds the next state within %d iterations an attempt: "
+                 "again with %d", st.attempt_limit, st.max_iterations)
+        self._patient = True
+        self.mode, self.sizes = entry[0], dict(entry[1])
 
     def _after_jump(self, out: StepOutcome) -> StepOutcome:
         self.mode = "dissipation" if self.solver.c is not None else "grip"
@@ -241,7 +275,7 @@ class DissipationPath:
         history = problem.kappa_old.x.array.copy()
         omega = start = problem.damage_values(history)
         for _ in range(passes):
-            res = solver.solve(lam_n, "grip", max_iterations=self.settings.attempt_limit,
+            res = solver.solve(lam_n, "grip", max_iterations=self.attempt_limit,
                           history=history)
             spent += res.iterations
             if not res.converged:
@@ -321,6 +355,8 @@ class DissipationPath:
                   outcome.released, outcome.result.history_mismatch)
         self._travel = (self._travel + [self.solver.lam])[-7:]
         mode, n = outcome.mode, outcome.result.iterations
+        if self._patient and outcome.cuts == 0 and n <= st.attempt_limit:
+            self._patient = False  # the hard stretch is behind
         if mode == "jump":
             self._trail.clear()
             return
