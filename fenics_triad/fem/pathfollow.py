@@ -28,9 +28,12 @@ whose grip moves more than 4x the largest of its last five is refused as well: i
 left the path for another branch (an unloaded specimen whose compressed cells damage,
 eq. 17 squaring their strains), which a smaller step does not reach.
 
-Where no control finds the next state, the step ends in an unstable jump at the grip's
-place (:meth:`DissipationPath._jump`, counted and its release booked as dissipated): once
-it has been cut ``max_cuts`` times, or when both controls are below their floors.
+An attempt is cut after ``PathSettings.attempt_limit`` iterations. Where no control
+finds the next state so (``max_cuts`` cuts, or both controls below their floors), the
+step is tried again from its start with attempts of ``max_iterations``, and the steps
+after it too until one converges within the limit at its first attempt. Where that
+finds none either, the step ends in an unstable jump at the grip's place
+(:meth:`DissipationPath._jump`, counted and its release booked as dissipated).
 """
 
 from __future__ import annotations
