@@ -467,7 +467,7 @@ def test_a_step_cut_max_cuts_times_ends_in_the_jump_once(snaps, monkeypatch):
     solver = _ScriptedSolver([(True, 3, 0.2)] + failures
                              + ([] if snaps else [(False, 40, None), (True, 5, None)]))
     settings = PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0, switch_release=1e-3,
-                            max_cuts=2)
+                            max_cuts=2, patient_cuts=2)
     path = DissipationPath(solver, settings)
     jumps = []
 
@@ -488,6 +488,36 @@ def test_a_step_cut_max_cuts_times_ends_in_the_jump_once(snaps, monkeypatch):
     else:
         assert out.mode == "dissipation" and out.cuts == 3 and out.result.iterations == 157
         assert out.size == pytest.approx(0.2 / 8)
+
+
+def test_a_patient_retry_is_cut_patient_cuts_times_before_the_jump(monkeypatch):
+    """DissipationPath: the patient retry of a step that failed max_cuts times goes to
+    the jump after patient_cuts cuts; a later step that is patient from the start (the
+    hard stretch goes on) has max_cuts cuts before the jump."""
+    from fenics_triad.fem.pathfollow import DissipationPath, PathSettings, StepOutcome
+    from fenics_triad.fem.solver import NewtonResult
+
+    settings = PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0, switch_release=1e-3,
+                            max_cuts=5, patient_cuts=2)
+    solver = _ScriptedSolver([(True, 3, 0.2)] + [(False, 10, None)] * 5
+                             + [(False, 40, None)] * 2 + [(False, 40, None)] * 5)
+    path = DissipationPath(solver, settings)
+    jumps = []
+
+    def jump(w_n, lam_n, spent, cuts):
+        jumps.append((spent, cuts))
+        return StepOutcome("jump", 0.0, NewtonResult(True, spent, 0.0), cuts, 0.05)
+
+    monkeypatch.setattr(path, "_jump", jump)
+    path.accepted(path.step(), 1e-5)
+    solver.limits.clear()
+    out = path.step()
+    assert out.mode == "jump" and jumps == [(5 * 10 + 2 * 40, 2)]
+    assert solver.limits == [10] * 5 + [40] * 2
+    path.accepted(out, 0.0)
+    assert path.attempt_limit == 40  # the hard stretch goes on
+    path.step()
+    assert jumps[-1] == (5 * 40, 5) and not solver.script
 
 
 def test_a_step_no_control_finds_within_the_attempt_limit_is_tried_patiently():

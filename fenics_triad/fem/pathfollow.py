@@ -32,7 +32,9 @@ An attempt is cut after ``PathSettings.attempt_limit`` iterations. Where no cont
 finds the next state so (``max_cuts`` cuts, or both controls below their floors), the
 step is tried again from its start with attempts of ``max_iterations``, and the steps
 after it too until one converges within the limit at its first attempt. Where that
-finds none either, the step ends in an unstable jump at the grip's place
+finds none either within ``patient_cuts`` cuts (the retries that find one do so within
+two on the reference scene; each further cut costs up to two 40-iteration attempts), the
+step ends in an unstable jump at the grip's place
 (:meth:`DissipationPath._jump`, counted and its release booked as dissipated).
 """
 
@@ -76,11 +78,15 @@ class PathSettings:
     grip_jump: float = 4.0
     #: cuts of one step after which it ends in an unstable jump (if something snaps)
     max_cuts: int = 12
+    #: cuts of a step's patient retry (from its start, longer attempts) before the jump
+    patient_cuts: int = 4
 
     def __post_init__(self):
         if not (0 < self.min_step <= self.initial_step <= self.max_step):
             raise ValueError(f"PathSettings: need 0 < min_step <= initial_step <= max_step, "
                              f"got {self}")
+        if not (1 <= self.patient_cuts <= self.max_cuts):
+            raise ValueError(f"PathSettings: need 1 <= patient_cuts <= max_cuts, got {self}")
         if not (0 < self.switch_release < self.release_cap):
             raise ValueError(f"PathSettings: need 0 < switch_release < release_cap, got {self}")
 
@@ -173,6 +179,7 @@ class DissipationPath:
         entry = (self.mode, dict(self.sizes))
         cuts, spent, perturbed, handovers, held = 0, 0, False, 0, False
         jump_tried = False
+        max_cuts = st.max_cuts  # patient_cuts once the step is retried patiently
         # an opening step refused for its release, after which dissipation control found
         # no state either: the refused step is taken after all (a converged state, not
         # a jump), coarser than release_cap
@@ -224,8 +231,9 @@ class DissipationPath:
             if cuts >= st.max_cuts and not jump_tried and not self._patient:
                 self._be_patient(entry)  # before the jump
                 cuts, perturbed, handovers, held, refused_release = 0, False, 0, False, False
+                max_cuts = st.patient_cuts
                 continue
-            if cuts >= st.max_cuts and not jump_tried:
+            if cuts >= max_cuts and not jump_tried:
                 # a snap that traced steps resolve takes a few cuts to reach; one that
                 # none resolves would take every size and both controls down to their
                 # floors before the jump
@@ -240,7 +248,7 @@ class DissipationPath:
             if (handover == "stop" or handovers > 3) and not self._patient:
                 self._be_patient(entry)  # before the stop
                 cuts, perturbed, handovers, held, refused_release = 0, False, 0, False, False
-                jump_tried = False
+                jump_tried, max_cuts = False, st.patient_cuts
                 continue
             if handover == "stop" or handovers > 3:
                 out = None if jump_tried else self._jump(w_n, lam_n, spent, cuts)
