@@ -2,7 +2,8 @@
 
     python benchmarks/jit_cost.py [SCENE]
 
-Prints one JSON object: for each effect set the seconds to build the problem's forms and
+Prints one JSON object: for each effect set (and the full model under dissipation
+control, whose forms path following adds) the seconds to build the problem's forms and
 Expressions on a cold cache, the UFL node count of the residual integrand, and the
 length of the history vector (0: no Quadrature history at all).
 """
@@ -25,12 +26,18 @@ from fenics_triad.gaptest.scene import load_scene
 from fenics_triad.gaptest.specimen import GapTest
 
 ROOT = Path(__file__).resolve().parents[1]
+_OFF = "=false"
 SETS = {
-    "elastic (geometric stage only)": dict(matrix_damage=False, yarn_axial_damage=False,
-                                           yarn_transverse_damage=False),
-    "matrix damage": dict(yarn_axial_damage=False, yarn_transverse_damage=False),
-    "yarn axial damage": dict(matrix_damage=False, yarn_transverse_damage=False),
-    "full model": {},
+    "elastic (geometric stage only)": ["model.matrix_damage" + _OFF,
+                                       "model.yarn_axial_damage" + _OFF,
+                                       "model.yarn_transverse_damage" + _OFF],
+    "matrix damage": ["model.yarn_axial_damage" + _OFF, "model.yarn_transverse_damage" + _OFF],
+    "yarn axial damage": ["model.matrix_damage" + _OFF, "model.yarn_transverse_damage" + _OFF],
+    "full model": [],
+    # the forms of path following: damage derived at every iterate, the release and its
+    # gradient, each on the split into active and frozen cells (the reference scene's keys)
+    "full model, dissipation control": ["solver.scheme=implicit", "solver.control=dissipation",
+                                        "solver.release_region=band"],
 }
 
 
@@ -39,8 +46,7 @@ def main(argv=None):
     scene_file = argv[0] if argv else str(ROOT / "demos" / "gap_test_quick.toml")
     comm = MPI.COMM_WORLD
     out = {}
-    for name, flags in SETS.items():
-        over = [f"model.{k}={str(v).lower()}" for k, v in flags.items()]
+    for name, over in SETS.items():
         with tempfile.TemporaryDirectory() as cache:
             compat.JIT_OPTIONS["cache_dir"] = comm.bcast(cache, root=0)
             t0 = time.perf_counter()

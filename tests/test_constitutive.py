@@ -101,6 +101,46 @@ def test_in_plane_triads_see_no_thickness_strain():
     energy = 0.5 * ufl.inner(flat.stress(psi), psi)
     T = evaluate(flat.stress(Hc))
     dpsi = evaluate(ufl.diff(energy, psi))
+    dpsi = 0.5 * (dpsi + dpsi.T)  # along symmetric H: the stress is written on its 6 entries
     np.testing.assert_allclose(dpsi, T, rtol=1e-9, atol=1e-9 * np.abs(T).max())
     phi_m = flat.params.volume_fraction.matrix
     assert T[2, 2] == pytest.approx(phi_m * evaluate(flat.matrix_stress(Hc))[2, 2], rel=1e-12)
+
+
+@pytest.mark.parametrize("scale", [0.05, 0.4])  # geometric triads below / past eps_sw
+def test_triad_stress_is_the_frame_by_frame_law(scale):
+    """Each triad's stress in global axes (one numeric stiffness per stage) equals eqs.
+    (4)-(11) written out in its own frame: the projections eps' = (n.H.n, ..., n.H.l),
+    the switch alpha of eq. (10) from eps_N, sigma' = C' eps', rotated back."""
+    from ufl_eval import constant, evaluate
+
+    from fenics_triad.model.constitutive import TriadComposite
+
+    model = TriadComposite(plane=False)
+    p = model.params
+    Cy, Cg = transversely_isotropic(p.yarn), transversely_isotropic(p.yarn_geometric)
+    rng = np.random.default_rng(7)
+    A = rng.uniform(-1, 1, (3, 3))
+    H = scale * (A + A.T) / 2 + scale * np.eye(3)
+    t = model.triads
+    switched = 0
+    for k in range(len(t)):
+        n, m, l = t.n[k], t.m[k], t.l[k]
+        e = [n @ H @ n, m @ H @ m, l @ H @ l, n @ H @ m, m @ H @ l, n @ H @ l]
+
+        def local(C, e=e):
+            s = list(C.normal @ e[:3])
+            return s + [2 * C.G_12 * e[3], 2 * C.G_23 * e[4], 2 * C.G_12 * e[5]]
+        s = local(Cy)
+        if t.geometric[k]:
+            sw = p.yarn_geometric.eps_sw
+            alpha = 0.0 if e[0] < sw else 1 - sw / e[0]
+            switched += alpha > 0
+            s = [(1 - alpha) * g + alpha * y for g, y in zip(local(Cg), s)]
+        o = np.outer
+        expected = (s[0] * o(n, n) + s[1] * o(m, m) + s[2] * o(l, l)
+                    + s[3] * (o(n, m) + o(m, n)) + s[4] * (o(m, l) + o(l, m))
+                    + s[5] * (o(n, l) + o(l, n)))
+        got = evaluate(model.triad_stress(constant(H), k))
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    assert (switched > 0) == (scale > p.yarn_geometric.eps_sw)

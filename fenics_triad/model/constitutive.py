@@ -2,7 +2,10 @@
 triad assembly (12), damaged stresses (14), (18) and the iso-strain mix (2), as UFL.
 
 :class:`TriadComposite` turns a strain measure H (3 x 3 UFL) and damage into the
-stress T work-conjugate to H. History (the maxima of the driving strains) is a UFL
+stress T work-conjugate to H. A triad's frame is numeric, so projection (4)-(9), local
+law and rotation back fold into one numeric stiffness per stage in global axes: the
+forms carry 6 x 6 scalar sums per triad and no frame algebra, which shortens the JIT
+and the Jacobian's assembly. History (the maxima of the driving strains) is a UFL
 vector laid out by :attr:`TriadComposite.history_names`; only the mechanisms the
 :class:`Effects` ask for appear in it and in the forms.
 """
@@ -46,8 +49,9 @@ def _contract(H, A):
     Scalar sums with float coefficients keep FFCx's expression graph small: with UFL
     tensors (outer, dot) the JIT of 16 triads spends most of its time numbering values.
     """
-    terms = [float(A[i, j]) * H[i, j] for i in range(3) for j in range(3)
-             if abs(A[i, j]) > 1e-14]
+    # H is symmetric: each off-diagonal pair once, with the sum of A's two entries
+    terms = [float(c) * H[i, j] for i, j in _SYM
+             if abs(c := A[i, j] + (A[j, i] if i != j else 0.0)) > 1e-14]
     return sum(terms[1:], terms[0]) if terms else ufl.as_ufl(0.0)
 
 
@@ -76,24 +80,47 @@ def geometric_switch(eps_N, eps_sw: float):
     )
 
 
-def _local_stress(C: LocalStiffness, e):
-    """sigma' = C' eps' in the triad frame; e = (N, M, L, MN, ML, LN), tensorial shears."""
-    s = [sum(float(C.normal[i, j]) * e[j] for j in range(3)) for i in range(3)]
-    return s + [2 * C.G_12 * e[3], 2 * C.G_23 * e[4], 2 * C.G_12 * e[5]]
+def _global_stiffness(C: LocalStiffness, n, m, l) -> np.ndarray:
+    """A local stiffness C' rotated to global axes: A_ijkl with sigma = A : H.
+
+    sigma'_ab = C'_abcd eps'_cd in the frame (n, m, l) with eps' = R H R^T (eqs. 4-9) and
+    sigma = R^T sigma' R: the frame is numeric, so projection, local law and rotation
+    back fold into one numeric tensor and the forms carry no frame algebra.
+    """
+    Cl = np.zeros((3, 3, 3, 3))
+    for a in range(3):
+        for b in range(3):
+            Cl[a, a, b, b] = C.normal[a, b]
+    for (a, b), G in (((0, 1), C.G_12), ((1, 2), C.G_23), ((0, 2), C.G_12)):
+        for i, j in ((a, b), (b, a)):
+            Cl[i, j, a, b] = Cl[i, j, b, a] = G  # sigma'_ab = 2 G eps'_ab
+    R = np.array([n, m, l], dtype=float)
+    return np.einsum("ai,bj,ck,dl,abcd->ijkl", R, R, R, R, Cl)
 
 
-def _to_global(s, n, m, l):
-    """sigma = sum sigma'_ab e_a (x) e_b for the local components s (numeric frame)."""
-    o = np.outer
-    basis = [o(n, n), o(m, m), o(l, l), o(n, m) + o(m, n), o(m, l) + o(l, m), o(n, l) + o(l, n)]
-    rows = []
-    for i in range(3):
-        row = []
-        for j in range(3):
-            terms = [float(B[i, j]) * s[a] for a, B in enumerate(basis) if abs(B[i, j]) > 1e-14]
-            row.append(sum(terms[1:], terms[0]) if terms else 0.0)
-        rows.append(row)
+#: the independent components of a symmetric 3 x 3 tensor
+_SYM = [(i, j) for i in range(3) for j in range(i, 3)]
+
+
+def _apply(A: np.ndarray, H):
+    """A : H for a numeric A (3 x 3 x 3 x 3, minor symmetries) and a symmetric UFL H, as
+    scalar sums over the independent components (negligible terms left out)."""
+    tol = 1e-14 * max(float(np.abs(A).max()), 1e-300)
+    rows = [[None] * 3 for _ in range(3)]
+    for i, j in _SYM:
+        terms = []
+        for k, l in _SYM:
+            c = float(A[i, j, k, l] + (A[i, j, l, k] if k != l else 0.0))
+            if abs(c) > tol:
+                terms.append(c * H[k, l])
+        rows[i][j] = rows[j][i] = sum(terms[1:], terms[0]) if terms else ufl.as_ufl(0.0)
     return ufl.as_matrix(rows)
+
+
+def _double_dot(S, H):
+    """S : H of two symmetric tensors over their independent components."""
+    terms = [(1.0 if i == j else 2.0) * S[i, j] * H[i, j] for i, j in _SYM]
+    return sum(terms[1:], terms[0])
 
 
 #: the H_33 a 2D model's triads see (TriadComposite's ``triad_thickness_strain``)
@@ -161,6 +188,10 @@ class TriadComposite:
         self._C_geo = transversely_isotropic(self.params.yarn_geometric)
         t = self.triads
         self._frames = [(t.n[k], t.m[k], t.l[k]) for k in range(len(t))]
+        # each triad's stiffness in global axes: eq. (11)'s, and eq. (10)'s stages as the
+        # geometric one plus alpha times the step to the material one
+        self._A_yar = [_global_stiffness(self._C_yar, *f) for f in self._frames]
+        self._A_geo = [_global_stiffness(self._C_geo, *f) for f in self._frames]
 
     def start_band_at(self, history: dict) -> None:
         """Map each law's band branch from the strain ``history`` names (a law left out:
@@ -267,18 +298,18 @@ class TriadComposite:
     # -- stress ----------------------------------------------------------------------
     def triad_stress(self, H, k: int, omega=None):
         """Stress of triad k in global axes: eqs. (4)-(11), damaged by (18)."""
-        n, m, l = self._frames[k]
-        sigma = _to_global(self._triad_local_stress(triad_projections(H, n, m, l), k), n, m, l)
+        sigma = self._triad_stress(H, k)
         return sigma if omega is None else (1 - omega) * sigma
 
-    def _triad_local_stress(self, e, k: int):
-        """Triad k's undamaged stress in its frame from its strains e: eqs. (10)-(11)."""
-        s_yar = _local_stress(self._C_yar, e)
+    def _triad_stress(self, H, k: int):
+        """Triad k's undamaged stress in global axes from H: eqs. (4)-(11)."""
         if self.effects.geometric_stage and self.triads.geometric[k]:
-            alpha = geometric_switch(e[0], self.params.yarn_geometric.eps_sw)
-            s_geo = _local_stress(self._C_geo, e)
-            return [(1 - alpha) * g + alpha * y for g, y in zip(s_geo, s_yar)]  # eq. (10)
-        return s_yar  # eq. (11)
+            n = self._frames[k][0]
+            alpha = geometric_switch(_contract(H, np.outer(n, n)),
+                                     self.params.yarn_geometric.eps_sw)
+            # eq. (10): (1 - alpha) C_geo + alpha C_yar = C_geo + alpha (C_yar - C_geo)
+            return _apply(self._A_geo[k], H) + alpha * _apply(self._A_yar[k] - self._A_geo[k], H)
+        return _apply(self._A_yar[k], H)  # eq. (11)
 
     @property
     def _in_plane_triads(self) -> bool:
@@ -317,20 +348,15 @@ class TriadComposite:
 
         Eqs. (14) and (18) scale each mechanism's stress by (1 - omega), so at a fixed
         strain the secant energy 1/2 T : H is sum (1 - omega_k) of these and damage growing
-        from omega_n to omega releases sum (omega_k - omega_n,k) of them. A triad's is
-        sigma' : eps' / 2 in its own frame, which costs a sixth of the global contraction.
+        from omega_n to omega releases sum (omega_k - omega_n,k) of them.
         """
         phi = self.params.volume_fraction
         psi_m = 0.5 * phi.matrix * ufl.inner(isotropic_stress(self.params.matrix, H), H)
         w = self.triads.weights
         psi = []
         Ht = self.triad_strain(H)
-        for k, (n, m, l) in enumerate(self._frames):
-            e = triad_projections(Ht, n, m, l)
-            s = self._triad_local_stress(e, k)
-            # tensorial shears: sigma : H counts each off-diagonal pair twice
-            work = sum(s[a] * e[a] for a in range(3)) + 2 * sum(s[a] * e[a] for a in range(3, 6))
-            psi.append(0.5 * phi.yarn * float(w[k]) * work)
+        for k in range(len(self._frames)):
+            psi.append(0.5 * phi.yarn * float(w[k]) * _double_dot(self._triad_stress(Ht, k), Ht))
         return psi_m, psi
 
     def release(self, H, damage_n, damage):
