@@ -227,6 +227,7 @@ class TriadProblem:
     def residual(self):
         """The internal virtual work's form (``assemble_residual`` subtracts the dead
         load's)."""
+        self._sync_damage_n()
         return self._forms["residual"]
 
     @property
@@ -252,17 +253,20 @@ class TriadProblem:
     @property
     def jacobian(self):
         """Its derivative, the consistent tangent."""
+        self._sync_damage_n()
         return self._forms["jacobian"]
 
     @property
     def release_form(self):
         """Implicit scheme with ``release``: the secant energy released by the step's damage
         growth, D (None otherwise)."""
+        self._sync_damage_n()
         return self._forms.get("release_form")
 
     @property
     def release_gradient(self):
         """h = dD/dw (None without the release form)."""
+        self._sync_damage_n()
         return self._forms.get("release_gradient")
 
     def active_cells(self) -> np.ndarray:
@@ -324,6 +328,7 @@ class TriadProblem:
         msh, model, measure, scheme = self.mesh, self.model, self.measure, self.scheme
         nh = model.n_history
         self._split = self._release = None
+        self._omega_n = None
         if nh:
             Q = compat.quadrature_space(msh, quadrature_degree, nh)
             self.kappa_old = fem.Function(Q, name="kappa_old")
@@ -353,7 +358,9 @@ class TriadProblem:
             # a point where every mechanism is at the cap is broken (below). IMPL-EX: by
             # the history in the forms; implicit: by the step's start, so the condition
             # does not depend on the state it switches
-            damage_n = _capped(model.damage(self.kappa_old, r, measure), cap)
+            damage_n = _capped(self._damage_at_step_start(model, quadrature_degree)
+                               if scheme == "implicit"
+                               else model.damage(self.kappa_old, r, measure), cap)
             self.broken = _broken(damage_n if scheme == "implicit" else damage_t, cap)
             if scheme != "implicit":
                 kappa_impl = model.history_update(self.H, self.kappa_old)
@@ -385,6 +392,33 @@ class TriadProblem:
             damage_psi = _capped(model.damage(self.kappa_trial, r, measure), damage_cap)
             broken_psi = _broken(damage_psi, damage_cap)
         return damage, damage_t, damage_psi, broken_psi
+
+    def _damage_at_step_start(self, model, quadrature_degree):
+        """The damage at kappa_n as a Quadrature function (``omega_n``), in the layout of
+        :meth:`damage`: the implicit forms read the step's start there instead of
+        evaluating every law at kappa_n again in each kernel (:meth:`_sync_damage_n`
+        fills it when kappa_n changes)."""
+        e, K = model.effects, len(model.triads)
+        nd = 1 + K
+        Qd = compat.quadrature_space(self.mesh, quadrature_degree, nd)
+        self._omega_n = fem.Function(Qd, name="omega_n")
+        dofs = compat.cell_dofs(Qd)
+        self._omega_n_index = (dofs[:, :, None] * nd + np.arange(nd)).reshape(dofs.shape[0], -1)
+        self._omega_n_of = None
+        om = self._omega_n
+        yarn = e.yarn_axial_damage or e.yarn_transverse_damage
+        return (om[0] if e.matrix_damage else None,
+                [om[1 + k] if yarn else None for k in range(K)])
+
+    def _sync_damage_n(self) -> None:
+        """omega_n = the damage at the current kappa_n (every local cell, ghosts too)."""
+        if self._omega_n is None:
+            return
+        kn = self.kappa_old.x.array
+        if self._omega_n_of is not None and np.array_equal(self._omega_n_of, kn):
+            return
+        self._omega_n.x.array[self._omega_n_index.ravel()] = self.damage_values(kn).ravel()
+        self._omega_n_of = kn.copy()
 
     # -- the state: unknowns and history arrays ---------------------------------------
     #: the arrays that make a converged state (checkpoints, temporary evaluations)
@@ -667,6 +701,7 @@ class TriadProblem:
 
     def cell_averages(self) -> np.ndarray:
         """Cell averages (L2 projection on DG0) of OUTPUT_NAMES: (local cells, 5)."""
+        self._sync_damage_n()  # the broken points' condition
         v = self._eval(self._output_expr).reshape(-1, len(self._q_weights), 5)
         return np.einsum("cpk,p->ck", v, self._q_weights / self._q_weights.sum())
 
