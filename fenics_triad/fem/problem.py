@@ -17,6 +17,7 @@ converged step is the implicit (backward Euler) solution, reached with regular t
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 
 from mpi4py import MPI
@@ -97,6 +98,34 @@ def _linear_strain(u, e33=None):
         return ufl.sym(ufl.grad(u))
     G = ufl.sym(ufl.grad(u))
     return ufl.as_matrix([[G[0, 0], G[0, 1], 0], [G[1, 0], G[1, 1], 0], [0, 0, e33]])
+
+
+class _DamageField:
+    """The damage at a history Function's values as a Quadrature function, in the layout of
+    :meth:`TriadComposite.damage`: forms that read a history fixed during a solve (kappa_n;
+    IMPL-EX's kappa_trial) then carry no damage law, which is evaluated once per change of
+    the history by the problem's damage Expression (:meth:`sync`) instead of in every
+    kernel of every assembly."""
+
+    def __init__(self, msh, model: TriadComposite, kappa, name: str, quadrature_degree: int):
+        K = len(model.triads)
+        Qd = compat.quadrature_space(msh, quadrature_degree, 1 + K)
+        self.omega = fem.Function(Qd, name=name)
+        dofs = compat.cell_dofs(Qd)
+        self._index = (dofs[:, :, None] * (1 + K) + np.arange(1 + K)).ravel()
+        self._kappa, self._of = kappa, None
+        e = model.effects
+        yarn = e.yarn_axial_damage or e.yarn_transverse_damage
+        #: the damage as UFL, (omega_m, [omega_mu]) with None for a mechanism left out
+        self.damage = (self.omega[0] if e.matrix_damage else None,
+                       [self.omega[1 + k] if yarn else None for k in range(K)])
+
+    def sync(self, damage_values) -> None:
+        """omega = damage_values(kappa) if kappa changed (every local cell, ghosts too)."""
+        kappa = self._kappa.x.array
+        if self._of is None or not np.array_equal(self._of, kappa):
+            self.omega.x.array[self._index] = damage_values(kappa).ravel()
+            self._of = kappa.copy()
 
 
 class TriadProblem:
@@ -227,7 +256,7 @@ class TriadProblem:
     def residual(self):
         """The internal virtual work's form (``assemble_residual`` subtracts the dead
         load's)."""
-        self._sync_damage_n()
+        self._sync_damage()
         return self._forms["residual"]
 
     @property
@@ -253,20 +282,20 @@ class TriadProblem:
     @property
     def jacobian(self):
         """Its derivative, the consistent tangent."""
-        self._sync_damage_n()
+        self._sync_damage()
         return self._forms["jacobian"]
 
     @property
     def release_form(self):
         """Implicit scheme with ``release``: the secant energy released by the step's damage
         growth, D (None otherwise)."""
-        self._sync_damage_n()
+        self._sync_damage()
         return self._forms.get("release_form")
 
     @property
     def release_gradient(self):
         """h = dD/dw (None without the release form)."""
-        self._sync_damage_n()
+        self._sync_damage()
         return self._forms.get("release_gradient")
 
     def active_cells(self) -> np.ndarray:
@@ -328,7 +357,7 @@ class TriadProblem:
         msh, model, measure, scheme = self.mesh, self.model, self.measure, self.scheme
         nh = model.n_history
         self._split = self._release = None
-        self._omega_n = None
+        self._damage_fields = []
         if nh:
             Q = compat.quadrature_space(msh, quadrature_degree, nh)
             self.kappa_old = fem.Function(Q, name="kappa_old")
@@ -351,16 +380,23 @@ class TriadProblem:
                                                      ufl.min_value(d, self.kappa_upper[i]))
                                        for i, d in enumerate(drive)])
                 self._drive_expr = compat.expression(ufl.as_vector(drive), self.q_points)
+            # the histories fixed during a solve reach the forms as their damage
+            field = functools.partial(_DamageField, msh, model,
+                                      quadrature_degree=quadrature_degree)
+            trial = field(self.kappa_trial, "omega_trial")
+            self._damage_fields = [trial]
+            if scheme == "implicit":
+                at_start = field(self.kappa_old, "omega_n")
+                self._damage_fields.append(at_start)
+                damage = model.damage(kappa, r, measure)
+                damage_n = _capped(at_start.damage, cap)
             else:
-                kappa = self.kappa_trial
-            damage = model.damage(kappa, r, measure)
+                damage = trial.damage
+                damage_n = None
             damage_t = _capped(damage, cap)
             # a point where every mechanism is at the cap is broken (below). IMPL-EX: by
             # the history in the forms; implicit: by the step's start, so the condition
             # does not depend on the state it switches
-            damage_n = _capped(self._damage_at_step_start(model, quadrature_degree)
-                               if scheme == "implicit"
-                               else model.damage(self.kappa_old, r, measure), cap)
             self.broken = _broken(damage_n if scheme == "implicit" else damage_t, cap)
             if scheme != "implicit":
                 kappa_impl = model.history_update(self.H, self.kappa_old)
@@ -389,36 +425,15 @@ class TriadProblem:
         # at the histories of both ends (implicit: the forms' history depends on u)
         damage_psi, broken_psi = damage_t, self.broken
         if nh and scheme == "implicit":
-            damage_psi = _capped(model.damage(self.kappa_trial, r, measure), damage_cap)
+            damage_psi = _capped(trial.damage, damage_cap)
             broken_psi = _broken(damage_psi, damage_cap)
         return damage, damage_t, damage_psi, broken_psi
 
-    def _damage_at_step_start(self, model, quadrature_degree):
-        """The damage at kappa_n as a Quadrature function (``omega_n``), in the layout of
-        :meth:`damage`: the implicit forms read the step's start there instead of
-        evaluating every law at kappa_n again in each kernel (:meth:`_sync_damage_n`
-        fills it when kappa_n changes)."""
-        e, K = model.effects, len(model.triads)
-        nd = 1 + K
-        Qd = compat.quadrature_space(self.mesh, quadrature_degree, nd)
-        self._omega_n = fem.Function(Qd, name="omega_n")
-        dofs = compat.cell_dofs(Qd)
-        self._omega_n_index = (dofs[:, :, None] * nd + np.arange(nd)).reshape(dofs.shape[0], -1)
-        self._omega_n_of = None
-        om = self._omega_n
-        yarn = e.yarn_axial_damage or e.yarn_transverse_damage
-        return (om[0] if e.matrix_damage else None,
-                [om[1 + k] if yarn else None for k in range(K)])
-
-    def _sync_damage_n(self) -> None:
-        """omega_n = the damage at the current kappa_n (every local cell, ghosts too)."""
-        if self._omega_n is None:
-            return
-        kn = self.kappa_old.x.array
-        if self._omega_n_of is not None and np.array_equal(self._omega_n_of, kn):
-            return
-        self._omega_n.x.array[self._omega_n_index.ravel()] = self.damage_values(kn).ravel()
-        self._omega_n_of = kn.copy()
+    def _sync_damage(self) -> None:
+        """The damage fields follow their histories (before any form or Expression that
+        reads them is used)."""
+        for f in self._damage_fields:
+            f.sync(self.damage_values)
 
     # -- the state: unknowns and history arrays ---------------------------------------
     #: the arrays that make a converged state (checkpoints, temporary evaluations)
@@ -501,6 +516,7 @@ class TriadProblem:
                 forms[self._frozen] = drive[self._frozen]
             self.kappa_new[:] = np.maximum(self.kappa_old.x.array, forms)
             return
+        self._sync_damage()  # the broken points keep their history
         vals = self._eval(self._kappa_expr)
         self.kappa_new[self._q_index.ravel()] = vals.ravel()
 
@@ -621,6 +637,7 @@ class TriadProblem:
         phi_m sigma^mat : H / 2 (a broken point's residual too) and the yarns'."""
         if self.stored_energy_form is None:
             return None
+        self._sync_damage()
         vec = self._psi_cells
         with vec.localForm() as local:
             local.set(0.0)
@@ -685,23 +702,25 @@ class TriadProblem:
                                for j in range(3)] for i in range(3)])
 
     def _build_output_expr(self):
-        m = self.model
-        if self.has_history:
-            omega_m, omega_mu = m.damage(self.kappa_old, 1.0 if self.band_ratio is None
-                               else self.band_ratio, self.measure)
-        else:
-            omega_m, omega_mu = None, [None] * len(m.triads)
+        # the stresses only: the damage outputs come from the damage Expression
         s = self.cauchy_stress()
-        vals = [omega_m if omega_m is not None else 0.0, m.max_yarn_damage(omega_mu),
-                m.mean_yarn_damage(omega_mu), s[0, 0], s[1, 1]]
-        return compat.expression(ufl.as_vector(vals), self.q_points)
+        return compat.expression(ufl.as_vector([s[0, 0], s[1, 1]]), self.q_points)
 
     OUTPUT_NAMES = ("omega_matrix", "omega_yarn_max", "omega_yarn_mean", "sigma_xx_Pa",
                     "sigma_yy_Pa")
 
     def cell_averages(self) -> np.ndarray:
-        """Cell averages (L2 projection on DG0) of OUTPUT_NAMES: (local cells, 5)."""
-        self._sync_damage_n()  # the broken points' condition
-        v = self._eval(self._output_expr).reshape(-1, len(self._q_weights), 5)
+        """Cell averages (L2 projection on DG0) of OUTPUT_NAMES: (local cells, 5); the
+        damage at kappa_n (the matrix's, the triads' largest and their weighted mean)."""
+        self._sync_damage()  # the broken points' condition
+        nq = len(self._q_weights)
+        v = np.zeros((compat.num_local_cells(self.mesh), nq, 5))
+        v[..., 3:] = self._eval(self._output_expr).reshape(-1, nq, 2)
+        if self.has_history:
+            w = self.model.triads.weights
+            omega = self.damage_values(self.kappa_old.x.array).reshape(-1, nq, 1 + len(w))
+            v[..., 0] = omega[..., 0]
+            v[..., 1] = omega[..., 1:].max(axis=2)
+            v[..., 2] = omega[..., 1:] @ w
         return np.einsum("cpk,p->ck", v, self._q_weights / self._q_weights.sum())
 

@@ -369,18 +369,3 @@ class TriadComposite:
         terms = [(omega_m - omega_m_n) * psi_m] if omega_m is not None else []
         terms += [(o - o_n) * p for o, o_n, p in zip(omega_mu, omega_mu_n, psi) if o is not None]
         return sum(terms[1:], terms[0]) if terms else ufl.as_ufl(0.0)
-
-    def mean_yarn_damage(self, omega_mu):
-        """Weighted mean of the triads' damage, sum w_mu omega_mu."""
-        w = self.triads.weights
-        return sum(float(w[k]) * (o if o is not None else 0.0) for k, o in enumerate(omega_mu))
-
-    def max_yarn_damage(self, omega_mu):
-        """Largest damage among the triads."""
-        vals = [o for o in omega_mu if o is not None]
-        if not vals:
-            return ufl.as_ufl(0.0)
-        out = vals[0]
-        for o in vals[1:]:
-            out = ufl.max_value(out, o)
-        return out
