@@ -154,3 +154,51 @@ def test_indexed_value_numbering_gives_ffcx_s_own_kernels(tmp_path, monkeypatch)
         codes[name] = {c.name: c.read_bytes() for c in cache.glob("*.c")}
     assert calls.count(compat._LINEAR_NODE_SYMBOLS) > 100  # the search was exercised
     assert len(codes["linear"]) == 2 and codes["indexed"] == codes["linear"]
+
+
+def _assembled_residual(p):
+    b = fem_petsc.assemble_vector(p.residual)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    return b
+
+
+@pytest.mark.parametrize("scheme", ["implex", "implicit"])
+def test_forms_read_the_damage_of_the_histories_they_hold(scheme):
+    """The histories fixed during a solve (kappa_trial for IMPL-EX, kappa_n for the
+    implicit scheme's frozen cells) reach the forms as their damage in Quadrature
+    functions. After the history changes, the residual is that of a fresh problem built at
+    the new history (the old damage is not kept), it differs from the one before, and it
+    is the residual whose integrand evaluates the damage laws at that history inline."""
+    from fenics_triad.fem.problem import _capped
+
+    name = "kappa_trial" if scheme == "implex" else "kappa_old"
+
+    def problem_at(history):
+        p = _problem(MPI.COMM_WORLD, scheme, n=4)
+        _state(p, amp=0.45)
+        if scheme == "implicit":  # frozen cells carry the stress at kappa_n
+            p.set_active_cells(np.zeros(compat.num_local_cells(p.mesh), dtype=bool))
+        if history is not None:
+            getattr(p, name).x.array[:] = history
+        return p
+
+    p = problem_at(None)
+    drive = p.drive_values() if scheme == "implicit" else None
+    if drive is None:
+        p.update()
+        drive = p.kappa_new.copy()
+    getattr(p, name).x.array[:] = 0.97 * drive
+    r0 = _assembled_residual(p)
+    getattr(p, name).x.array[:] = drive
+    r1 = _assembled_residual(p)
+    r2 = _assembled_residual(problem_at(drive))
+    assert (r1 - r0).norm() > 1e-3 * r1.norm()  # the history change moves the residual
+    assert (r1 - r2).norm() <= 1e-12 * r1.norm()
+    omega = p.damage_values(drive)
+    assert omega.max() > 0.05 and omega.min() < p._damage_cap  # damaged, none broken
+    m = p.model
+    T = m.stress(p.H, _capped(m.damage(getattr(p, name), 1.0, "hencky"), p._damage_cap))
+    inline = compat.form(ufl.inner(T, ufl.derivative(p.H, p.w, ufl.TestFunction(p.W))) * p.dx)
+    r3 = fem_petsc.assemble_vector(inline)
+    r3.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    assert (r1 - r3).norm() <= 1e-10 * r1.norm()
