@@ -702,9 +702,12 @@ class TriadProblem:
                                for j in range(3)] for i in range(3)])
 
     def _build_output_expr(self):
-        # the stresses only: the damage outputs come from the damage Expression
+        # the stresses only: the damage outputs come from the damage Expression. Fields
+        # are written every few steps, so its kernel's speed does not count: -O0 compiles
+        # it in a third of -O1's time
         s = self.cauchy_stress()
-        return compat.expression(ufl.as_vector([s[0, 0], s[1, 1]]), self.q_points)
+        return compat.expression(ufl.as_vector([s[0, 0], s[1, 1]]), self.q_points,
+                                 jit_options={"cffi_extra_compile_args": ["-O0", "-g0"]})
 
     OUTPUT_NAMES = ("omega_matrix", "omega_yarn_max", "omega_yarn_mean", "sigma_xx_Pa",
                     "sigma_yy_Pa")
