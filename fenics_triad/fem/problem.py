@@ -171,7 +171,8 @@ class TriadProblem:
         self.q_points = compat.quadrature_points(msh, quadrature_degree)
         self._q_weights = compat.quadrature_weights(msh, quadrature_degree)
         self.F = ufl.variable(deformation_gradient(u, e33, measure, model.thickness))
-        self.H = strain(self.F, measure, self.plane)
+        # a variable, so that a tangent at a fixed history can be dT/dH (below)
+        self.H = ufl.variable(strain(self.F, measure, self.plane))
         r = 1.0 if band_ratio is None else band_ratio
         self.band_ratio = band_ratio
 
@@ -202,7 +203,11 @@ class TriadProblem:
         self._external = None if external is None else compat.form(external(v))
         self._external_vec = None if external is None else \
             fem_petsc.create_vector(self._external)
-        J = ufl.derivative(R, self.w, ufl.TrialFunction(self.W))
+        du = ufl.TrialFunction(self.W)
+        if self._split is None:  # the history is fixed during a solve: T depends on H alone
+            J = self._tangent_at_fixed_history(self.T, u, e33, dw, du, damage_cap) * self.dx
+        else:
+            J = ufl.derivative(R, self.w, du)
         self._energy_forms(damage_psi, broken_psi)
         if self._split is not None:
             self._split_forms = {"residual": compat.CellSplitForm(R, msh),
@@ -228,6 +233,22 @@ class TriadProblem:
         self._jacobian_expr = compat.expression(detF, self.q_points)
         self._damage_cap = damage_cap
         self._damage_memo = []
+
+    def _tangent_at_fixed_history(self, T, u, e33, dw, du, damage_cap):
+        """The derivative of :meth:`_virtual_work` in w along du where T is a function of H
+        alone: dH[dw] : dT/dH : dH[du] + T : d2H[dw, du]. FFCx then builds dT/dH once a
+        point instead of the chain through every triad for each pair of arguments."""
+        dH = ufl.derivative(self.H, self.w, dw)
+        C = ufl.diff(T, self.H)
+        i, j, k, l = ufl.indices(4)
+        J = (dH[i, j] * C[i, j, k, l] * ufl.derivative(self.H, self.w, du)[k, l]
+             + ufl.inner(T, ufl.derivative(dH, self.w, du)))
+        if self.broken is not None:
+            J = ufl.conditional(self.broken, ufl.derivative(
+                ufl.inner(self._T_res, ufl.derivative(self._eps, self.w, dw)), self.w, du), J)
+        if self.plane and self.model.thickness != "plane_stress":
+            J = J + self.model.params.matrix.E * ufl.split(du)[1] * ufl.split(dw)[1]
+        return J
 
     def _virtual_work(self, T, u, e33, dw, damage_cap):
         """T : dH[dw] per unit volume, with the broken points' residual law and, where the
