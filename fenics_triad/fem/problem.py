@@ -4,6 +4,9 @@
 driving strains) in Quadrature functions, and the Expressions that read them.
 :meth:`update` evaluates the implicit history of the current state (inside a step);
 :meth:`advance` commits it after the step has converged (dolfinx_materials' split).
+A history that is fixed during a solve (kappa_n; IMPL-EX's kappa_trial) reaches the
+forms as its damage in a Quadrature function, refilled when the history changes, so
+those kernels carry no damage law.
 
 Schemes: "implicit" writes kappa = max_value(kappa_old, drive(H(u))) into the residual
 (consistent tangent, singular at the steep drops under grip control); "implex"
@@ -205,7 +208,7 @@ class TriadProblem:
             fem_petsc.create_vector(self._external)
         du = ufl.TrialFunction(self.W)
         if self._split is None:  # the history is fixed during a solve: T depends on H alone
-            J = self._tangent_at_fixed_history(self.T, u, e33, dw, du, damage_cap) * self.dx
+            J = self._tangent_at_fixed_history(self.T, dw, du) * self.dx
         else:
             J = ufl.derivative(R, self.w, du)
         self._energy_forms(damage_psi, broken_psi)
@@ -234,7 +237,7 @@ class TriadProblem:
         self._damage_cap = damage_cap
         self._damage_memo = []
 
-    def _tangent_at_fixed_history(self, T, u, e33, dw, du, damage_cap):
+    def _tangent_at_fixed_history(self, T, dw, du):
         """The derivative of :meth:`_virtual_work` in w along du where T is a function of H
         alone: dH[dw] : dT/dH : dH[du] + T : d2H[dw, du]. FFCx then builds dT/dH once a
         point instead of the chain through every triad for each pair of arguments."""
