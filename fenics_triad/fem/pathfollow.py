@@ -180,6 +180,8 @@ class DissipationPath:
         cuts, spent, perturbed, handovers, held = 0, 0, False, 0, False
         jump_tried = False
         max_cuts = st.max_cuts  # patient_cuts once the step is retried patiently
+        # the step's counters as its patient retry begins them
+        retry = (0, False, 0, False, False, False, st.patient_cuts)
         # an opening step refused for its release, after which dissipation control found
         # no state either: the refused step is taken after all (a converged state, not
         # a jump), coarser than release_cap
@@ -230,8 +232,7 @@ class DissipationPath:
             log.debug("%s step %.3g cut (%s)", mode, size, res.reason)
             if cuts >= st.max_cuts and not jump_tried and not self._patient:
                 self._be_patient(entry)  # before the jump
-                cuts, perturbed, handovers, held, refused_release = 0, False, 0, False, False
-                max_cuts = st.patient_cuts
+                cuts, perturbed, handovers, held, refused_release, jump_tried, max_cuts = retry
                 continue
             if cuts >= max_cuts and not jump_tried:
                 # a snap that traced steps resolve takes a few cuts to reach; one that
@@ -247,8 +248,7 @@ class DissipationPath:
             handovers += 1
             if (handover == "stop" or handovers > 3) and not self._patient:
                 self._be_patient(entry)  # before the stop
-                cuts, perturbed, handovers, held, refused_release = 0, False, 0, False, False
-                jump_tried, max_cuts = False, st.patient_cuts
+                cuts, perturbed, handovers, held, refused_release, jump_tried, max_cuts = retry
                 continue
             if handover == "stop" or handovers > 3:
                 out = None if jump_tried else self._jump(w_n, lam_n, spent, cuts)
