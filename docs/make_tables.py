@@ -14,6 +14,8 @@ a table cannot drift from its files. Result files:
 - ``results/band_cohesive_law.jsonl``: ``benchmarks/band_cohesive_law.py --band-start peak``;
 - ``results/iteration_cost.json``, ``results/jit_cost.json``: those benchmarks;
 - ``results/scaling/ranks_<N>.json``: ``mpirun -n N python benchmarks/scaling.py``;
+- ``results/scaling_3d/<solver>_ranks_<N>.json``: ``mpirun -n N python
+  benchmarks/scaling.py --dim 3 --linear-solver <solver>``;
 - ``results/sweep_cost_quick.json``: ``benchmarks/sweep_cost.py``;
 - ``results/crack_parallel_quick/crack_parallel.json``: ``demos/crack_parallel_study.py
   docs/results/crack_parallel_quick --quick``.
@@ -217,6 +219,42 @@ def scaling_table(directory: Path) -> str:
             f"t ~ dofs^p: {growth}. {caption([d.get('run') for d in runs])}\n")
 
 
+def scaling_3d_table(directory: Path) -> str:
+    """3D: seconds per Newton iteration against dofs per solver and ranks, the GMRES
+    iterations a solve, and what a second rank gives the multigrid."""
+    runs = {(d["linear_solver"], d["ranks"]): d for d in
+            (json.loads(p.read_text()) for p in sorted(directory.glob("*_ranks_*.json")))}
+    if ("gamg", 1) not in runs:
+        raise ValueError(f"{directory}: no 1-rank multigrid run (gamg_ranks_1.json)")
+    keys = sorted(runs, key=lambda k: (k[0] != "gamg", k[1]))
+    by = {k: {r["cells"]: r for r in runs[k]["sizes"]} for k in keys}
+    cells = sorted(set().union(*by.values()))
+    names = {"gamg": "GMRES + GAMG", "mumps": "MUMPS LU"}
+    head = ("| cells n | dofs | " + " | ".join(
+        f"{names[s]}, {n} rank{'s' if n > 1 else ''} [s/it]" for s, n in keys)
+        + " | GMRES its a solve (1 rank) |" + (" speed-up on 2 |" if ("gamg", 2) in by else ""))
+    lines = [head, "|" + "---:|" * (head.count("|") - 1)]
+    for c in cells:
+        dofs = next(by[k][c]["n_dofs"] for k in keys if c in by[k])
+        t = [f"{by[k][c]['seconds_per_iteration']:.3f}" if c in by[k] else "-" for k in keys]
+        g1 = by[("gamg", 1)].get(c)
+        its = f"{g1['phases']['krylov_iterations']:.0f}" if g1 else "-"
+        row = f"| {c} | {dofs} | " + " | ".join(t) + f" | {its} |"
+        if ("gamg", 2) in by:
+            g2 = by[("gamg", 2)].get(c)
+            row += (f" {g1['seconds_per_iteration'] / g2['seconds_per_iteration']:.2f}x |"
+                    if g1 and g2 else " - |")
+        lines.append(row)
+    falls = sum(r["phases"]["lu_fallbacks"] for r in runs[("gamg", 1)]["sizes"])
+    growth = ", ".join(f"{names[s]} on {n}: {runs[(s, n)]['growth_exponent']:.2f}"
+                       for s, n in keys if runs[(s, n)]["growth_exponent"] is not None)
+    return ("\n".join(lines) + "\n\nA plate of the reference specimen's width, height and "
+            "thickness, n x n x n_z cells of six tetrahedra, the full model's forms at a "
+            "fixed history; an iteration is the Jacobian, the residual and one solve. "
+            f"Growth exponent p of t ~ dofs^p: {growth}. Solves that MUMPS took over "
+            f"(1 rank): {falls}. {caption([d.get('run') for d in runs.values()])}\n")
+
+
 def sweep_cost_table(path: Path) -> str:
     """One sweep's wall time in each layout of processes and ranks."""
     d = json.loads(path.read_text())
@@ -325,6 +363,7 @@ TABLES = {
     "iteration_cost.md": (iteration_cost_table, RESULTS / "iteration_cost.json"),
     "jit_cost.md": (jit_cost_table, RESULTS / "jit_cost.json"),
     "scaling.md": (scaling_table, RESULTS / "scaling"),
+    "scaling_3d.md": (scaling_3d_table, RESULTS / "scaling_3d"),
     "sweep_cost_quick.md": (sweep_cost_table, RESULTS / "sweep_cost_quick.json"),
     "crack_parallel_quick.md": (crack_parallel_table,
                                 RESULTS / "crack_parallel_quick" / "crack_parallel.json"),

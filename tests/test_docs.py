@@ -93,6 +93,20 @@ def test_generated_tables_hold_their_files_figures_and_name_the_machine(tmp_path
         speed_up = one["seconds_per_iteration"] / two["seconds_per_iteration"]
         assert float(row[4].rstrip("x")) == pytest.approx(speed_up, abs=0.005)
 
+    # 3D: one row per plate, each solver's seconds and the multigrid's 2-rank speed-up
+    runs = {(d["linear_solver"], d["ranks"]): d for d in (
+        json.loads(p.read_text()) for p in (DOCS / "results" / "scaling_3d").glob("*.json"))}
+    rows = _rows(written["scaling_3d.md"])
+    one, two = ({r["cells"]: r for r in runs[("gamg", n)]["sizes"]} for n in (1, 2))
+    assert len(rows) == len(one) >= 5 and max(r["n_dofs"] for r in one.values()) >= 1e6
+    for row in rows:
+        cells, g1 = int(row[0]), one[int(row[0])]
+        assert int(row[1]) == g1["n_dofs"]
+        assert float(row[2]) == pytest.approx(g1["seconds_per_iteration"], abs=5e-4)
+        if cells in two:
+            speed_up = g1["seconds_per_iteration"] / two[cells]["seconds_per_iteration"]
+            assert float(row[-1].rstrip("x")) == pytest.approx(speed_up, abs=0.005)
+
     # the sweep layouts: each sweep's wall time, iterations and curve difference
     # (docs/clusters says every layout gives the first one's curves to round-off)
     sweeps = json.loads((DOCS / "results" / "sweep_cost_quick.json").read_text())["sweeps"]

@@ -50,13 +50,14 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 
 from .. import compat
+from .linear import LINEAR_SOLVERS, LinearSolver
 
-__all__ = ["LU_SOLVERS", "MODES", "BorderedNewton", "CriticalMode", "HistoryBounds", "NewtonResult"]
+__all__ = ["LINEAR_SOLVERS", "MODES", "BorderedNewton", "CriticalMode", "HistoryBounds",
+           "NewtonResult"]
 
 log = logging.getLogger(__name__)
 
 MODES = ("grip", "opening", "dissipation")
-LU_SOLVERS = ("mumps", "petsc")
 
 
 @dataclasses.dataclass
@@ -216,8 +217,10 @@ class BorderedNewton:
             may differ from the one committed before the solve goes another round.
         accept_mismatch: after ``max_rounds`` rounds, the largest such difference that
             is still accepted (the state lags the committed history there by that much).
-        lu: the LU of K, "mumps" (any ranks) or "petsc" (PETSc's own, one rank, no
-            pivoting: a zero pivot fails the factorisation as a singular K does).
+        linear_solver: the solves with K (LINEAR_SOLVERS, :class:`~.linear.LinearSolver`):
+            MUMPS' LU ("mumps", any ranks), PETSc's own ("petsc", one rank, no pivoting:
+            a zero pivot fails the factorisation as a singular K does) or GMRES with
+            algebraic multigrid ("gamg", MUMPS where it does not converge).
         active_margin: implicit scheme: each solve freezes the cells where this many
             times the starting state's drive grows no damage (HistoryBounds); None: none.
     """
@@ -225,11 +228,7 @@ class BorderedNewton:
     def __init__(self, problem, bcs, grip_dofs, constraint=None, rtol=1e-8, atol=1e-10,
                  max_iterations=25, release_rtol=1e-2, max_flips=2, history_tolerance=1e-2,
                  accept_mismatch=0.05, max_rounds=4, active_margin=HistoryBounds.MARGIN,
-                 lu="mumps"):
-        if lu not in LU_SOLVERS:
-            raise ValueError(f"lu: expected one of {LU_SOLVERS}, got {lu!r}")
-        if lu == "petsc" and problem.mesh.comm.size > 1:
-            raise ValueError("lu: PETSc's own LU runs on one rank only")
+                 linear_solver="mumps"):
         self.p, self.bcs = problem, list(bcs)
         self.active_margin = active_margin
         self.rtol, self.atol, self.max_iterations = rtol, atol, max_iterations
@@ -246,16 +245,7 @@ class BorderedNewton:
         self.h = self.b.duplicate()
         self._bc_rows = self._constrained_rows()
         self.gvec = compat.petsc_vec(problem.g)
-        comm = problem.mesh.comm
-        self.ksp = PETSc.KSP().create(comm)
-        self.ksp.setOperators(self.A)
-        self.ksp.setType("preonly")
-        pc = self.ksp.getPC()
-        pc.setType("lu")
-        pc.setFactorSolverType(lu)
-        if lu == "petsc":  # minimum degree: the fastest of PETSc's orderings on these meshes
-            pc.setFactorOrdering("qmd")
-        self.ksp.setErrorIfNotConverged(True)
+        self.linear = LinearSolver(linear_solver, problem.W, self.A)
         self.n_factorisations = 0
         self._d1_current = False  # d1 belongs to the current factorisation
         self._release_at = None  # (the state's arrays, D there): released()
@@ -586,24 +576,17 @@ class BorderedNewton:
         self.A.assemble()
         self.A.mult(self.gvec, self.bg)
         self.A.zeroRowsColumnsLocal(self._bc_rows, diag=1.0)
-        try:
-            self.ksp.setOperators(self.A)
-            self.ksp.setUp()
-        except PETSc.Error:
+        if not self.linear.set_operator():
             return False
         self.n_factorisations += 1
         self._d1_current = False
         return True
 
     def _backsolve(self, rhs, x) -> bool:
-        try:
-            self.ksp.solve(rhs, x)
-        except PETSc.Error:
-            return False
-        return bool(np.isfinite(x.norm()))
+        return self.linear.solve(rhs, x)
 
     def destroy(self) -> None:
-        for obj in (self.ksp, self.A, self.b, self.bg, self.d1, self.d2, self.h):
+        for obj in (self.linear, self.A, self.b, self.bg, self.d1, self.d2, self.h):
             obj.destroy()
 
 

@@ -65,6 +65,7 @@ class RunState(_Record):
     #: over the runs before a restart
     wall_s: float = 0.0
     factorisations: int = 0
+    lu_fallbacks: int = 0  # solver.linear_solver = "gamg": solves MUMPS took over
 
     def in_tail(self, tail_grip_fraction: float) -> bool:
         """Past the peak, yarns ruptured, and the force below tail_grip_fraction P_max."""

@@ -226,8 +226,10 @@ class SolverSettings:
     stagger_tolerance: float = _frac(1.0e-3, "staggered: passes until max \\|delta omega\\| "
                                      "below this")
     max_staggers: int = _count(30, "staggered: fixed-point passes per step before a cut")
-    linear_solver: str = _choice("mumps", "LU of the Newton steps: MUMPS, or PETSc's own "
-                                 "(one rank only)", "mumps", "petsc")
+    linear_solver: str = _choice("mumps", "solves of the Newton steps: MUMPS' LU, PETSc's "
+                                 "own LU (one rank only), or GMRES with algebraic "
+                                 "multigrid (MUMPS where it does not converge)",
+                                 "mumps", "petsc", "gamg")
     rtol: float = _frac(1.0e-6, "Newton: residual norm relative to the unconstrained one",
                         high_open=True)
     atol: float = _key(1.0e-10, "", "Newton: absolute residual norm", 0.0, 1e3, low_open=True)

@@ -155,7 +155,7 @@ class GapTest:
         self.notch_gauge, control = self._opening_vectors()
         self.solver = BorderedNewton(self.problem, bcs, grip, control,
                                      sol.rtol, sol.atol, sol.max_iterations,
-                                     lu=sol.linear_solver)
+                                     linear_solver=sol.linear_solver)
         self.path_settings = self._path_settings() if sol.control == "dissipation" else None
         self._right_uy = None
         self.n_dofs = self.problem.W.dofmap.index_map.size_global * \
@@ -419,6 +419,7 @@ class GapTestRun:
         else:
             checkpoint.write_scene(out, scene, gap_test.comm)
         self.factorised_before = self.state.factorisations
+        self.fallbacks_before = self.state.lu_fallbacks
         self.writer = ResultWriter(out, problem, scene.output.fields,
                                    scene.output.fields_every,
                                    continue_at=self.state.step if checkpoint_data is not None
@@ -589,6 +590,7 @@ class GapTestRun:
                    unstable_jump=int(jump), wall_s=time.perf_counter() - self.wall0)
         st.wall_s = row["wall_s"]
         st.factorisations = self.factorised_before + solver.n_factorisations
+        st.lu_fallbacks = self.fallbacks_before + solver.linear.n_fallbacks
         self.n_rows += 1
         self.writer.row(row)
         n = st.step
@@ -634,6 +636,8 @@ class GapTestRun:
                     n_dofs=gap_test.n_dofs, wall_s=time.perf_counter() - self.wall0,
                     jit_s=gap_test.jit_s,
                     n_factorisations=self.factorised_before + gap_test.solver.n_factorisations,
+                    linear_solver=sol.linear_solver,
+                    n_lu_fallbacks=self.fallbacks_before + gap_test.solver.linear.n_fallbacks,
                     step_P_max=st.step_Pmax, step_first_matrix_damage=st.first_matrix,
                     step_first_yarn_rupture=st.first_rupture, h_ref_m=gap_test.h_ref,
                     scheme=sol.scheme, control=sol.control,
