@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 
 LINEAR_SOLVERS = ("mumps", "petsc", "gamg")
 #: PETSc options of the ``gamg`` solver start with this, e.g.
-#: PETSC_OPTIONS="-triad_pc_gamg_threshold 0.02" (2D: -triad_fieldsplit_u_pc_gamg_...)
+#: ``PETSC_OPTIONS="-triad_pc_gamg_threshold 0.02"`` (2D: ``-triad_fieldsplit_u_...``)
 OPTIONS_PREFIX = "triad_"
 
 
