@@ -102,7 +102,8 @@ class LinearSolver:
             if self._split is not None:
                 self._schur_preconditioner()
             self._ksp.setUp()
-        except PETSc.Error:
+        except PETSc.Error:  # the multigrid's set-up failed: the LU serves this K
+            self.n_fallbacks += 1
             return self._factorise()
         return True
 
