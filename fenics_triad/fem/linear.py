@@ -196,8 +196,9 @@ def _gamg_ksp(comm, W, A, rtol: float, max_it: int):
         ksp.setFromOptions()
         return ksp, None, None
     # 2D: e33 couples only to its own cell, so its block is diagonal and the Schur
-    # complement on u, K_uu - K_ue diag(K_ee)^-1 K_eu, is exact and sparse (PETSc's
-    # "selfp"); the multigrid solves that one with the rigid-body modes
+    # complement on u, K_uu - K_ue diag(K_ee)^-1 K_eu, is exact and sparse; the
+    # multigrid solves that one with the rigid-body modes (LinearSolver builds it for
+    # each K: _schur_preconditioner)
     n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
     start = A.getOwnershipRange()[0]
     split = []
