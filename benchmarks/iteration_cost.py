@@ -36,6 +36,7 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 
 from fenics_triad import compat
+from fenics_triad.fem.linear import LinearSolver
 from fenics_triad.gaptest.output import run_info
 from fenics_triad.gaptest.scene import load_scene
 from fenics_triad.gaptest.specimen import GapTest
@@ -70,12 +71,7 @@ def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False, lu="mu
     A = fem_petsc.create_matrix(jacobian)
     b = fem_petsc.create_vector(residual)
     x = b.duplicate()
-    ksp = PETSc.KSP().create(w.function_space.mesh.comm)
-    ksp.setType("preonly")
-    ksp.getPC().setType("lu")
-    ksp.getPC().setFactorSolverType(lu)
-    if lu == "petsc":  # as BorderedNewton orders it
-        ksp.getPC().setFactorOrdering("qmd")
+    linear = LinearSolver(lu, w.function_space, A)  # as BorderedNewton solves
     times = []
     for _ in range(n + 1):
         t0 = time.perf_counter()
@@ -89,11 +85,11 @@ def time_iterations(w, residual, jacobian, n, stretch=0.02, phases=False, lu="mu
         fem_petsc.assemble_vector(b, residual)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         t2 = time.perf_counter()
-        ksp.setOperators(A)
-        ksp.solve(b, x)
+        if not (linear.set_operator() and linear.solve(b, x)):
+            raise RuntimeError("the LU failed")
         t3 = time.perf_counter()
         times.append((t1 - t0, t2 - t1, t3 - t2))
-    for o in (A, b, x, ksp):
+    for o in (A, b, x, linear):
         o.destroy()
     jac, res, lu = np.mean(times[1:], axis=0)  # the first includes symbolic set-up
     out = dict(jacobian_s=float(jac), residual_s=float(res), lu_s=float(lu),

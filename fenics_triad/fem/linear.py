@@ -83,7 +83,7 @@ class LinearSolver:
         if kind == "petsc" and comm.size > 1:
             raise ValueError("linear solver: PETSc's own LU runs on one rank only")
         self.kind, self.A = kind, A
-        self.n_setups = self.n_fallbacks = self.krylov_iterations = 0
+        self.n_fallbacks = self.krylov_iterations = 0
         self._lu = _lu_ksp(comm, A, "petsc" if kind == "petsc" else "mumps")
         self._lu_current = False  # the LU belongs to the current K
         self._ksp, self._split, self._Sp, self._u_modes = None, None, None, None
@@ -93,7 +93,6 @@ class LinearSolver:
     def set_operator(self) -> bool:
         """Take the matrix's current entries (K assembled, its Dirichlet rows set). False
         if the LU factorisation fails (a singular K)."""
-        self.n_setups += 1
         self._lu_current = False
         if self._ksp is None:
             return self._factorise()
@@ -212,6 +211,7 @@ def _gamg_ksp(comm, W, A, rtol: float, max_it: int):
         u_vecs.append(sub.copy())
         v.restoreSubVector(split[0], sub)
     u_modes = PETSc.NullSpace().create(vectors=u_vecs, comm=comm)
+    modes.destroy()  # only its restriction to u serves (the Schur complement's)
     pc.setType("fieldsplit")
     pc.setFieldSplitIS(("e33", split[1]), ("u", split[0]))
     pc.setFieldSplitType(PETSc.PC.CompositeType.SCHUR)
