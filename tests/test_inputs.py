@@ -156,7 +156,8 @@ NUMBERS = [
     ("solver.damage_cap=1.0", "solver.damage_cap", "(0, 1)"),
     ("model.h_ref=-1", "model.h_ref", "[0, 1]"),
     ("model.h_ref=nan", "model.h_ref", "finite"),
-    ("model.dimension=3", "model.dimension", "2D"),
+    ("model.dimension=4", "model.dimension", "2"),
+    ("mesh.thickness_layers=0", "mesh.thickness_layers", "[1, "),
     ("model.quadrature_degree=true", "model.quadrature_degree", "integer"),
     ("geometry.width=1979-05-27", "geometry.width", "number"),
     ("geometry.width=[1, 2]", "geometry.width", "number"),
@@ -220,6 +221,22 @@ def test_an_updated_scene_is_checked_again_and_leaves_the_original():
 # -- the output directory --------------------------------------------------------------
 
 @pytest.mark.serial
+@pytest.mark.parametrize("key, value, why", [
+    ("model.thickness_strain", "plane_strain", "2D scenes"),
+    ("model.triad_thickness_strain", "zero", "2D scenes"),
+    ("mesh.file", "MESH", "generated")])
+def test_a_solid_refuses_the_keys_of_a_sheet(tmp_path, capsys, key, value, why):
+    """A 3D specimen solves its thickness strain and is generated: the 2D hypotheses
+    and a (2D) mesh file are refused, not ignored."""
+    if value == "MESH":
+        value = str(tmp_path / "plain.msh")
+        _gmsh_mesh(Path(value), True)
+    line = _refused(capsys, tmp_path, ["run", QUICK, "--set", "model.dimension=3",
+                                       "--set", f"{key}={value}"], key, QUICK)
+    assert why in line
+
+
+@pytest.mark.serial
 def test_a_refused_run_leaves_an_earlier_result_as_it_was(tmp_path, capsys):
     keep = tmp_path / "keep"
     (keep / "checkpoint").mkdir(parents=True)
@@ -229,7 +246,7 @@ def test_a_refused_run_leaves_an_earlier_result_as_it_was(tmp_path, capsys):
     _gmsh_mesh(tmp_path / "plain.msh", False)
     bad_mesh = tmp_path / "s.toml"
     bad_mesh.write_text('[mesh]\nfile = "plain.msh"\n')
-    for argv in (["run", QUICK, "--set", "model.dimension=3", "--out", keep],
+    for argv in (["run", QUICK, "--set", "model.dimension=4", "--out", keep],
                  ["run", bad_mesh, "--out", keep],  # refused after the scene, at the mesh
                  ["run", QUICK, "--restart", keep]):  # no checkpoint's scene
         status, err = _main(capsys, *argv)

@@ -477,6 +477,14 @@ class TriadProblem:
             if values is not None:
                 getattr(self, name).x.array[:] = values
 
+    def displacement_space(self):
+        """The space of u: W's first part in 2D (beside e33), W itself in 3D."""
+        return self.W.sub(0) if self.plane else self.W
+
+    def displacement(self):
+        """u of the state, as UFL."""
+        return ufl.split(self.w)[0] if self.plane else self.w
+
     def unknowns_array(self) -> np.ndarray:
         """A copy of the unknowns' local values (ghosts included)."""
         return self.w.x.array.copy()

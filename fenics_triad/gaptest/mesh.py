@@ -11,6 +11,12 @@ the ligament at a fixed crack-band width). The
 rest (around the slot, and outside the band) is unstructured. Facet tags are the
 constants below; the clip edges (LEFT, RIGHT) carry the sigma_xx traction, SIDE_FREE is
 the rest of the sides.
+
+A 3D specimen is this sheet extruded through its thickness H0 (z in [0, H0]) in
+``thickness_layers`` layers of prisms, each cut into three tetrahedra, or, with its
+mid-plane held (``model.out_of_plane`` "symmetric"), its half z in [0, H0/2] in half as
+many layers: its side faces carry the tags of the edges they come from, and the two
+faces z = const are FACES.
 """
 
 from __future__ import annotations
@@ -23,10 +29,10 @@ from .. import compat
 from ..errors import InputError
 from .scene import Scene
 
-__all__ = ["BOTTOM", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "band_levels",
+__all__ = ["BOTTOM", "FACES", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "band_levels",
            "build_gap_test_model", "check_mesh_file", "gap_test_mesh"]
 
-BOTTOM, TOP, LEFT, RIGHT, NOTCH, SIDE_FREE = 1, 2, 3, 4, 5, 6
+BOTTOM, TOP, LEFT, RIGHT, NOTCH, SIDE_FREE, FACES = 1, 2, 3, 4, 5, 6, 7
 
 
 def _side_levels(L, clip_extent, clip_gap, gauge):
@@ -53,8 +59,10 @@ def band_levels(band_size, band_height, side_levels=()):
 
 def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_width=0.5e-3,
                          far_size=4e-3, band_size=1e-3, band_height=8e-3, clip_extent=1.0,
-                         clip_gap=0.0, band_cell_length=0.0, notch_size=0.0):
-    """Build the specimen in the current gmsh model (2D, triangles) and mesh it.
+                         clip_gap=0.0, band_cell_length=0.0, notch_size=0.0,
+                         thickness=0.0, layers=0):
+    """Build the specimen in the current gmsh model and mesh it: 2D (triangles), or with
+    ``layers`` > 0 extruded to a ``thickness`` in that many layers (tetrahedra).
 
     The band's cells are ``band_size`` high and ``band_cell_length`` long along x
     (0 = ``band_size``): the crack band's width and the ligament's resolution apart.
@@ -117,8 +125,16 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
         surfaces.append(geo.addPlaneSurface([geo.addCurveLoop(chain(loop[::sign]))]))
     for surf, corners in structured:
         geo.mesh.setTransfiniteSurface(surf, "Alternate", corners)
+    sheet = surfaces + [sf for sf, _ in structured]
+    volumes = []
+    if layers:
+        out = geo.extrude([(2, sf) for sf in sheet], 0, 0, thickness, numElements=[layers])
+        volumes = [tag for dim, tag in out if dim == 3]
     geo.synchronize()
-    gmsh.model.addPhysicalGroup(2, surfaces + [sf for sf, _ in structured], 1)
+    if layers:
+        gmsh.model.addPhysicalGroup(3, volumes, 1)
+    else:
+        gmsh.model.addPhysicalGroup(2, sheet, 1)
     e, gp = clip_extent * L, clip_gap / 2
     side = {RIGHT: [], LEFT: [], SIDE_FREE: []}
     for y_lo, y_hi in zip(ys, ys[1:]):
@@ -127,9 +143,11 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
         side[LEFT if clipped else SIDE_FREE].append(abs(line((-W, y_lo), (-W, y_hi))))
     groups = {BOTTOM: [abs(line((-W, -L), (W, -L)))], TOP: [abs(line((W, L), (-W, L)))],
               NOTCH: [abs(t) for t in notch], **side}
+    if layers:
+        groups = _extruded_groups(groups, thickness)
     for tag, tags in groups.items():
         if tags:
-            gmsh.model.addPhysicalGroup(1, tags, tag)
+            gmsh.model.addPhysicalGroup(2 if layers else 1, tags, tag)
     f = gmsh.model.mesh.field
     box = f.add("Box")
     f.setNumber(box, "VIn", notch_size or min(s, a))
@@ -141,7 +159,33 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
     for opt in ("MeshSizeExtendFromBoundary", "MeshSizeFromPoints", "MeshSizeFromCurvature"):
         gmsh.option.setNumber(f"Mesh.{opt}", 0)
     gmsh.option.setNumber("General.Terminal", 0)
-    gmsh.model.mesh.generate(2)
+    gmsh.model.mesh.generate(3 if layers else 2)
+
+
+def _extruded_groups(groups: dict, thickness: float) -> dict:
+    """The facet groups of the extruded sheet: each edge's group on the side faces swept
+    from its curves (a straight curve and its face share their x-y bounding box), the
+    faces at z = 0 and z = thickness as FACES."""
+    import gmsh
+
+    def box(dim, tag):
+        return tuple(round(v, 9) for v in gmsh.model.getBoundingBox(dim, tag))
+
+    of_curve = {}
+    for tag, curves in groups.items():
+        for c in curves:
+            x0, y0, _, x1, y1, _ = box(1, c)
+            of_curve[(x0, y0, x1, y1)] = tag
+    out = {tag: [] for tag in [*groups, FACES]}
+    boundary = gmsh.model.getBoundary(gmsh.model.getEntities(3), combined=True,
+                                      oriented=False)
+    for _, face in boundary:
+        x0, y0, z0, x1, y1, z1 = box(2, face)
+        if z1 - z0 < 1e-3 * thickness:
+            out[FACES].append(face)
+        elif (x0, y0, x1, y1) in of_curve:
+            out[of_curve[(x0, y0, x1, y1)]].append(face)
+    return out
 
 
 def gap_test_mesh(scene: Scene, comm=MPI.COMM_WORLD):
@@ -154,6 +198,11 @@ def _gap_test_mesh(scene: Scene, comm):
     import gmsh
 
     g, m = scene.geometry, scene.mesh
+    dim = scene.model.dimension
+    # a solid with its mid-plane held is meshed as its symmetric half z in [0, H0/2]
+    half = dim == 3 and scene.model.out_of_plane == "symmetric"
+    layers = 0 if dim == 2 else m.thickness_layers // 2 if half else m.thickness_layers
+    thickness = g.thickness / 2 if half else g.thickness
     rank = 0
     if comm.rank == rank:
         gmsh.initialize()
@@ -165,7 +214,7 @@ def _gap_test_mesh(scene: Scene, comm):
             build_gap_test_model(g.width, g.height, g.notch_length, g.notch_width,
                                  m.far_size, m.band_size, m.band_height,
                                  g.clip_extent, g.clip_gap, m.band_cell_length,
-                                 m.notch_size)
+                                 m.notch_size, thickness, layers)
     else:
         error = None
     error = comm.bcast(error, root=rank)
@@ -175,7 +224,7 @@ def _gap_test_mesh(scene: Scene, comm):
         raise InputError("mesh.file", f"cannot use mesh {m.file}: {error}",
                          scene.source)
     msh, _, facets = compat.model_to_mesh(gmsh.model if comm.rank == rank else None, comm,
-                                          rank, gdim=2)
+                                          rank, gdim=dim)
     if comm.rank == rank:
         gmsh.finalize()
     return msh, facets

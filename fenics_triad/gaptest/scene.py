@@ -153,6 +153,8 @@ class MeshSettings:
                              "side", low_open=False)
     max_cells: int = _count(2_000_000, "refuse a mesh estimated to have more cells",
                             high=10**8)
+    thickness_layers: int = _count(2, "3D: layers of cells through the thickness H0",
+                                   high=64)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,8 +181,13 @@ class ModelSettings:
     triad_thickness_strain: str = _choice("matrix", "the H_33 the triads see: the "
                                           "matrix's (iso-strain), or zero (yarns in the "
                                           "sheet's plane)", "matrix", "zero")
-    dimension: int = _key(2, "", "2 = plane stress (3D solids: material point only, not "
-                          "yet here)", choices=(2, 3))
+    dimension: int = _key(2, "", "2: the sheet's plane, its thickness strain by "
+                          "thickness_strain; 3: a solid through the thickness (free faces)",
+                          choices=(2, 3))
+    out_of_plane: str = _choice("symmetric", "3D: the mid-plane held flat (u_z = 0 "
+                                "there; no bending or buckling of the sheet: the "
+                                "symmetric half is meshed), or free",
+                                "symmetric", "free")
     degree: int = _key(1, "", "Lagrange degree of u (e33 is DG of degree - 1)",
                        choices=(1, 2))
     quadrature_degree: int = _count(1, "dx rule; the history lives at its points", high=8)
@@ -373,9 +380,19 @@ def _check(s: Scene, source: str) -> None:
     if not 1 <= sol.target_iterations <= sol.max_iterations:
         raise InputError("solver.target_iterations", "must be in [1, solver.max_iterations]",
                          source)
-    if s.model.dimension != 2:
-        raise InputError("model.dimension", "the gap test is 2D plane stress (3D solids: "
-                         "the material point only)", source)
+    if s.model.dimension == 3:
+        # a solid has no thickness hypothesis: its faces are free and its triads see H_33
+        for key, value in (("thickness_strain", s.model.thickness_strain),
+                           ("triad_thickness_strain", s.model.triad_thickness_strain)):
+            if value != DEFAULTS["model"][key]:
+                raise InputError(f"model.{key}", "a hypothesis of 2D scenes; a 3D specimen "
+                                 "solves the thickness strain (model.dimension = 3)", source)
+        if s.model.out_of_plane == "symmetric" and m.thickness_layers % 2:
+            raise InputError("mesh.thickness_layers", "must be even: the held mid-plane "
+                             "(model.out_of_plane = symmetric) halves them", source)
+        if m.file:
+            raise InputError("mesh.file", "3D specimens are generated (a mesh file is a 2D "
+                             "sheet; model.dimension = 3)", source)
     if not m.file:
         n = estimated_cells(s)
         if n > m.max_cells:
@@ -388,14 +405,18 @@ def _check(s: Scene, source: str) -> None:
 
 
 def estimated_cells(s: Scene) -> float:
-    """Triangles of the generated mesh, estimated from the sizes: band and far field at
+    """Cells of the generated mesh, estimated from the sizes: band and far field at
     their sizes, the grading between them left out (the shipped scenes have 1.1-2.1x
     this many)."""
     g, m = s.geometry, s.mesh
     # ratios first: a product of two sizes near the smallest float underflows to 0
     band = (g.width / m.band_size) * (m.band_height / (m.band_cell_length or m.band_size))
     far = (g.width / m.far_size) * ((g.height - m.band_height) / m.far_size)
-    return 2.0 * (band + far)
+    # 3D: each triangle a prism per layer, each prism three tetrahedra
+    # (the symmetric half of a solid: half the layers)
+    layers = m.thickness_layers // (2 if s.model.out_of_plane == "symmetric" else 1)
+    per_triangle = 3 * layers if s.model.dimension == 3 else 1
+    return 2.0 * (band + far) * per_triangle
 
 
 def _parse_value(text: str):

@@ -22,6 +22,7 @@ from mpi4py import MPI
 import numpy as np
 import ufl
 from dolfinx import fem
+from dolfinx import mesh as dmesh
 
 from .. import compat
 from ..errors import InputError, SolverStopped
@@ -83,12 +84,19 @@ def scene_model(scene: Scene, triads=None, params=None) -> TriadComposite:
     if m.triad_count < len(triads):  # fewer triads, merged by weight (cheaper forms)
         triads = triads.merged(m.triad_count)
     params = scene_parameters(scene) if params is None else params
-    model = TriadComposite(params, triads, effects_of(scene), plane=True,
-                           band_energy=m.band_energy, band_axis=m.band_axis,
-                           thickness=m.thickness_strain,
-                           triad_thickness_strain=m.triad_thickness_strain)
+
+    def composite(plane):
+        return TriadComposite(params, triads, effects_of(scene), plane=plane,
+                              band_energy=m.band_energy, band_axis=m.band_axis,
+                              thickness=m.thickness_strain,
+                              triad_thickness_strain=m.triad_thickness_strain)
+
+    model = composite(m.dimension == 2)
     if m.band_start == "peak" and m.crack_band and model.effects.any_damage:
-        model.start_band_at(material_point.crack_row_peak_history(model, m.strain))
+        # the crack-row point is in plane stress in a sheet of either kind: a 3D
+        # specimen's band starts where the 2D one's does
+        point = model if model.plane else composite(True)
+        model.start_band_at(material_point.crack_row_peak_history(point, m.strain))
     return model
 
 
@@ -115,6 +123,12 @@ class GapTest:
         if msh is None:
             msh, facets = gap_test_mesh(scene, comm)
         self.mesh, self.facets = msh, facets
+        self.dim = msh.topology.dim
+        #: what turns the forms' integrals into the specimen's (J, N): its thickness H0 in
+        #: 2D (they are per unit thickness), 1 in 3D (the mesh has it), 2 for the
+        #: symmetric half of a solid (z in [0, H0/2], the mid-plane at z = 0)
+        self.depth = g.thickness if self.dim == 2 else \
+            2.0 if scene.model.out_of_plane == "symmetric" else 1.0
         self.h_ref = m.h_ref or g.stitch_width
         self.model = scene_model(scene, triads, self.params)
         ratio = None
@@ -134,12 +148,11 @@ class GapTest:
         # a Constant, not a literal: the value never reaches the generated code
         self.sigma_xx = fem.Constant(msh, compat.ScalarType(sxx))
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
-        ex = ufl.as_vector([1.0, 0.0])
 
         def clip_travel(v):  # int v_x over the right clips minus the left ones
-            return ufl.dot(v, ex) * ds(RIGHT) - ufl.dot(v, ex) * ds(LEFT)
+            return v[0] * ds(RIGHT) - v[0] * ds(LEFT)
 
-        def external(v):  # dead load sigma_xx per unit reference length (per thickness)
+        def external(v):  # dead load sigma_xx per unit reference area (2D: length)
             return self.sigma_scale * self.sigma_xx * clip_travel(v)
 
         sol = scene.solver
@@ -149,7 +162,7 @@ class GapTest:
                                     sol.damage_cap, external if sxx else None,
                                     release=self._release_region(msh))
         self.jit_s = time.perf_counter() - t0
-        u = ufl.split(self.problem.w)[0]
+        u = self.problem.displacement()
         self._clip_travel = compat.form(clip_travel(u)) if sxx else None
         bcs, grip = self._boundary_conditions()
         self.notch_gauge, control = self._opening_vectors()
@@ -185,6 +198,8 @@ class GapTest:
         per_area = self.h_ref * material_point.crack_row_fracture_work(
             self.model, self.scene.model.strain) if self.model.effects.any_damage \
             else 1.0
+        # per unit thickness in 2D, through it in 3D (the forms' units)
+        per_area *= g.thickness / self.depth
         cell = per_area * (mesh_keys.band_cell_length or mesh_keys.band_size)
         ligament = per_area * (g.width - g.notch_length)
         return PathSettings(sol.initial_step, sol.max_step, sol.min_step,
@@ -195,23 +210,33 @@ class GapTest:
                             max_iterations=sol.max_iterations)
 
     def _boundary_conditions(self):
-        W, f = self.problem.W, self.facets
-        Wu = W.sub(0)
+        """The grips hold every component of u on their faces (u_x free where they slide);
+        the dofs the top grip moves in y."""
+        f, fdim = self.facets, self.dim - 1
+        Wu = self.problem.displacement_space()
         bcs, zero = [], compat.ScalarType(0.0)
         bottom, top = f.find(BOTTOM), f.find(TOP)
-        for comp in (0, 1):
+        for comp in range(self.dim):
             if comp == 0 and self.scene.loading.grip_x == "sliding":
                 continue
             for facets in (bottom, top):
-                dofs = fem.locate_dofs_topological(Wu.sub(comp), 1, facets)
+                dofs = fem.locate_dofs_topological(Wu.sub(comp), fdim, facets)
                 bcs.append(fem.dirichletbc(zero, dofs, Wu.sub(comp)))
-        if self.scene.loading.grip_x == "sliding":  # fix rigid motion in x at one point
+        if self.scene.loading.grip_x == "sliding":  # fix rigid motion in x at x = 0
             L = self.scene.geometry.height / 2
             V0, _ = Wu.sub(0).collapse()
             dofs = fem.locate_dofs_geometrical(
                 (Wu.sub(0), V0), lambda x: np.isclose(x[0], 0.0) & np.isclose(x[1], -L))
             bcs.append(fem.dirichletbc(zero, dofs[0], Wu.sub(0)))
-        grip = fem.locate_dofs_topological(Wu.sub(1), 1, top)
+        if self.dim == 3 and self.scene.model.out_of_plane == "symmetric":
+            # the mesh is the half z in [0, H0/2]: its mid-plane z = 0 stays flat, so the
+            # sheet cannot bend out of its plane (the compressed crack flanks of a thin
+            # sheet buckle otherwise) and its thickness contracts symmetrically
+            mid = dmesh.locate_entities_boundary(self.mesh, fdim,
+                                                 lambda x: np.isclose(x[2], 0.0))
+            dofs = fem.locate_dofs_topological(Wu.sub(2), fdim, mid)
+            bcs.append(fem.dirichletbc(zero, dofs, Wu.sub(2)))
+        grip = fem.locate_dofs_topological(Wu.sub(1), fdim, top)
         return bcs, grip
 
     #: relative nudge of u_y on the right half (x > 0) that breaks the left-right symmetry
@@ -222,8 +247,7 @@ class GapTest:
         opens a little more than the left, so where the two are alike (a bifurcation of the
         symmetric specimen) Newton takes the branch on which the right tip goes first."""
         if self._right_uy is None:
-            W = self.problem.W
-            V, dofs = W.sub(0).sub(1).collapse()
+            V, dofs = self.problem.displacement_space().sub(1).collapse()
             x = V.tabulate_dof_coordinates()[:, 0]
             dofs = np.asarray(dofs)[x > 1e-12]
             self._right_uy = np.setdiff1d(dofs, self.solver.grip_dofs)
@@ -232,18 +256,21 @@ class GapTest:
         self.problem.set_unknowns(w)
 
     def clip_travel(self) -> float:
-        """int u_x ds over the right clips minus the left ones (m^2; 0 without sigma_xx)."""
+        """int u_x ds over the right clips minus the left ones (m^2 in 2D, m^3 in 3D; 0
+        without sigma_xx)."""
         if self._clip_travel is None:
             return 0.0
         return self.comm.allreduce(fem.assemble_scalar(self._clip_travel), op=MPI.SUM)
 
     def notch_opening(self) -> float:
-        """Crack opening at the notch centre, u_y(0, w_n/2) - u_y(0, -w_n/2) (m)."""
+        """Crack opening at the notch centre, u_y(0, w_n/2) - u_y(0, -w_n/2) (m; 3D: its
+        mean over the nodes through the thickness)."""
         return self.notch_gauge.dot(compat.petsc_vec(self.problem.w))
 
     def _gauge_vector(self, points, required=True):
-        """c with c . w = mean over points (x, y) of u_y(x, y) - u_y(x, -y); None if absent."""
-        Wu = self.problem.W.sub(0)
+        """c with c . w = mean over points (x, y) of u_y(x, y) - u_y(x, -y), in 3D each
+        u_y the mean over the nodes at (x, y) through the thickness; None if absent."""
+        Wu = self.problem.displacement_space()
         Vy, _ = Wu.sub(1).collapse()
         c = compat.petsc_vec(self.problem.g).duplicate()
         c.set(0.0)
@@ -256,8 +283,10 @@ class GapTest:
                     lambda x, s=sign * y0, x0=x0: np.isclose(x[0], x0, atol=1e-9)
                     & np.isclose(x[1], s, atol=1e-9))[0]
                 owned = dofs[dofs < n_owned]
-                c.array[owned] = sign / len(points)
-                found += self.comm.allreduce(len(owned))
+                n = self.comm.allreduce(len(owned))
+                if n:
+                    c.array[owned] = sign / (len(points) * n)
+                    found += 1
         if found != 2 * len(points):
             c.destroy()
             if required:
@@ -296,8 +325,6 @@ def _cells_within(msh, half_height, name):
 
 
 def _band_cells(msh, band_height):
-    from dolfinx import mesh as dmesh
-
     tdim = msh.topology.dim
     return dmesh.locate_entities(msh, tdim, lambda x: np.abs(x[1]) <= band_height / 2 + 1e-12)
 
@@ -316,7 +343,7 @@ def compile_scene(scene: Scene, comm=MPI.COMM_WORLD, triads=None) -> float:
     t0 = time.perf_counter()
     gap_test = GapTest(scene, comm, triads=triads)
     g = scene.geometry
-    _Regions(gap_test.mesh, scene.mesh, g.thickness, g.notch_length / 2)
+    _Regions(gap_test.mesh, scene.mesh, gap_test.depth, g.notch_length / 2)
     gap_test.solver.destroy()
     return time.perf_counter() - t0
 
@@ -399,16 +426,17 @@ class GapTestRun:
         self.gap_test, self.out, self.progress = gap_test, out, progress
         scene = gap_test.scene
         self.H0 = scene.geometry.thickness
+        self.depth = gap_test.depth  # the forms' integrals -> J, N
         self.C0 = scene.geometry.notch_length
         problem = gap_test.problem
         self.state = RunState()
         #: the previous step's unknowns and history (the P_max frame, the predictor)
         self.saved: dict[str, np.ndarray] = {}
         psi_cells = problem.secant_energy_cells()
-        self.energy = EnergyBook(stored=problem.stored_energy(psi_cells) * self.H0)
+        self.energy = EnergyBook(stored=problem.stored_energy(psi_cells) * self.depth)
         # per owned cell (J), the matrix's and the yarns': the secant energy and what
         # damage released of it
-        self.cells = {} if not problem.has_history else dict(stored=psi_cells * self.H0,
+        self.cells = {} if not problem.has_history else dict(stored=psi_cells * self.depth,
                                                         dissipated=np.zeros_like(psi_cells))
         self.wall0 = wall0
         if checkpoint_data is not None:
@@ -424,7 +452,7 @@ class GapTestRun:
                                    scene.output.fields_every,
                                    continue_at=self.state.step if checkpoint_data is not None
                                    else None)
-        self.regions = _Regions(gap_test.mesh, scene.mesh, self.H0, self.C0 / 2)
+        self.regions = _Regions(gap_test.mesh, scene.mesh, self.depth, self.C0 / 2)
         if self.cells:
             self.writer.add_cell_field(
                 "dissipated_energy_J_m3",
@@ -463,7 +491,7 @@ class GapTestRun:
         problem = self.gap_test.problem
         with problem.temporarily(w=w, kappa_trial=kappa if problem.has_history else None):
             psi = problem.secant_energy_cells()
-        return None if psi is None else psi * self.H0
+        return None if psi is None else psi * self.depth
 
     def _total(self, c) -> float:
         return self.gap_test.comm.allreduce(float(c.sum()), op=MPI.SUM)
@@ -485,8 +513,8 @@ class GapTestRun:
         sxx = gap_test.scene.loading.sigma_xx
         jump = res_jump
         external_n = e.external
-        P_eq = solver.reaction() * self.H0
-        side_force = float(gap_test.sigma_scale.value) * sxx * self.H0
+        P_eq = solver.reaction() * self.depth
+        side_force = float(gap_test.sigma_scale.value) * sxx * self.depth
         travel = gap_test.clip_travel()
         e.external += 0.5 * (e.P_eq + P_eq) * (solver.lam - self.state.lam_prev) \
             + 0.5 * (e.side_force + side_force) * (travel - e.travel)
@@ -555,7 +583,7 @@ class GapTestRun:
         comm = gap_test.comm
         jump = self._book_energy(jump, resolved, unsettled)
         st.step += 1
-        P = solver.reaction() * self.H0
+        P = solver.reaction() * self.depth
         dlam = solver.lam - st.lam_prev
         st.work_path += 0.5 * (P + st.P_prev) * dlam
         # eq. (1) as a displacement-controlled machine records it: a snap-back of the
@@ -686,7 +714,8 @@ class _Regions:
     |y| <= band_height/2, the rest of the specimen, and rows of band_size by distance
     from the crack line (cell midpoints)."""
 
-    def __init__(self, msh, mesh_scene: MeshSettings, thickness: float, tip: float):
+    def __init__(self, msh, mesh_scene: MeshSettings, depth: float, tip: float):
+        """``depth``: the thickness a cell's area stands for (2D), 1 in 3D."""
         from dolfinx import mesh as dmesh
         from dolfinx.fem import petsc as fem_petsc
 
@@ -704,7 +733,7 @@ class _Regions:
         self.n_rows = self.comm.allreduce(int(self.distance.max(initial=0)), op=MPI.MAX) + 1
         V0 = compat.scalar_space(msh, "DG", 0)
         vec = fem_petsc.assemble_vector(compat.form(ufl.TestFunction(V0) * ufl.dx(domain=msh)))
-        self.volume = vec.array_r[compat.cell_dofs(V0)[:n, 0]] * thickness  # m^3
+        self.volume = vec.array_r[compat.cell_dofs(V0)[:n, 0]] * depth  # m^3
         vec.destroy()
 
     def crack_tips(self, omega: np.ndarray) -> tuple[float, float]:
