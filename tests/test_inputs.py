@@ -224,10 +224,11 @@ def test_an_updated_scene_is_checked_again_and_leaves_the_original():
 @pytest.mark.parametrize("key, value, why", [
     ("model.thickness_strain", "plane_strain", "2D scenes"),
     ("model.triad_thickness_strain", "zero", "2D scenes"),
-    ("mesh.file", "MESH", "generated")])
+    ("mesh.file", "MESH", "generated"),
+    ("mesh.thickness_layers", "3", "even")])
 def test_a_solid_refuses_the_keys_of_a_sheet(tmp_path, capsys, key, value, why):
     """A 3D specimen solves its thickness strain and is generated: the 2D hypotheses
-    and a (2D) mesh file are refused, not ignored."""
+    and a (2D) mesh file are refused, not ignored; its held mid-plane halves the layers."""
     if value == "MESH":
         value = str(tmp_path / "plain.msh")
         _gmsh_mesh(Path(value), True)

@@ -51,11 +51,14 @@ def test_uniform_strain_in_the_solid_is_the_material_point():
     damage of this strain, and the box is in equilibrium at its inner nodes."""
     comm = MPI.COMM_WORLD
     msh = dmesh.create_box(comm, [[0, 0, 0], [1, 1, 1]], [3, 3, 3])
-    # implicit: the forms' damage is that of kappa = drive(H) from a virgin history, the
-    # point's after one monotonic step to H
-    p = TriadProblem(msh, TriadComposite(plane=False), "hencky", scheme="implicit")
+    p = TriadProblem(msh, TriadComposite(plane=False), "hencky", scheme="implex")
     p.w.interpolate(lambda x: G @ x)
     p.w.x.scatter_forward()
+    p.update()  # the history of this strain, reached monotonically from a virgin one
+    p.advance()
+    p.extrapolate(0.0)
+    b = fem_petsc.assemble_vector(p.residual)  # (the forms' damage follows the history)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
     F = np.eye(3) + G
     H = _hencky(F)
     point = mp.evaluate(H[None], plane=False)
@@ -74,8 +77,6 @@ def test_uniform_strain_in_the_solid_is_the_material_point():
             dH = (_hencky(F + h * dF) - _hencky(F - h * dF)) / (2 * h)
             expected = float(np.sum(T * dH))
             assert work == pytest.approx(expected, rel=1e-6, abs=1e-9 * np.abs(T).max())
-    b = fem_petsc.assemble_vector(p.residual)
-    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
     x = p.W.tabulate_dof_coordinates()[: p.W.dofmap.index_map.size_local]
     inner = np.all((x > 1e-9) & (x < 1 - 1e-9), axis=1)
     r = b.array_r.reshape(-1, 3)[inner]
