@@ -16,7 +16,8 @@
 #     python demos/crack_parallel_study.py [OUT]                # the reference scene
 #     python demos/crack_parallel_study.py OUT --quick          # the quick scene
 #
-# Options: `--scene FILE`, `--sigma-xx 0,384e3,872e3`, `--hypotheses a,b`, and
+# Options: `--scene FILE`, `--sigma-xx 0,384e3,872e3`, `--hypotheses a,b` (add `solid`
+# for the 3D specimen of `--solid-scene`), and
 # `--set section.key=value` (repeatable) to change the scene for every case. The cases
 # of a hypothesis compile once; each case's curve and summary stay under `OUT/cases`.
 
@@ -33,14 +34,17 @@ from fenics_triad.gaptest.specimen import run_scene, scene_model
 from fenics_triad.model.material_point import PointModel, crack_row_response
 
 # The hypotheses: the scene keys each sets. The first three are the thickness strain's
-# (the triads see the matrix's H_33, the iso-strain mix); the last keeps plane stress
-# and lets the triads see no thickness strain (yarns lying in the sheet's plane).
+# (the triads see the matrix's H_33, the iso-strain mix); the fourth keeps plane stress
+# and lets the triads see no thickness strain (yarns lying in the sheet's plane). The
+# last is no hypothesis: the solid of `--solid-scene` (default the 3D quick scene),
+# whose thickness strain is solved through its thickness.
 HYPOTHESES = {
     "plane_stress": {"model.thickness_strain": "plane_stress"},
     "plane_strain": {"model.thickness_strain": "plane_strain"},
     "incompressible": {"model.thickness_strain": "incompressible"},
     "in_plane_triads": {"model.thickness_strain": "plane_stress",
                         "model.triad_thickness_strain": "zero"},
+    "solid": {},
 }
 
 here = Path(__file__).resolve().parent
@@ -49,8 +53,11 @@ parser.add_argument("out", nargs="?", default="results/crack_parallel")
 parser.add_argument("--quick", action="store_true", help="the quick scene")
 parser.add_argument("--scene", help="a scene file (default: the reference scene)")
 parser.add_argument("--sigma-xx", default="0,384e3,872e3", help="Pa, comma-separated")
-parser.add_argument("--hypotheses", default=",".join(HYPOTHESES),
-                    help=f"comma-separated, of {', '.join(HYPOTHESES)}")
+parser.add_argument("--hypotheses", default=",".join(h for h in HYPOTHESES if h != "solid"),
+                    help=f"comma-separated, of {', '.join(HYPOTHESES)} (default: all but "
+                    "the solid, whose 3D cases cost far more)")
+parser.add_argument("--solid-scene", default=str(here / "gap_test_3d_quick.toml"),
+                    help="the 3D scene of the hypothesis 'solid'")
 parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scene key for every case")
 a = parser.parse_args()
@@ -63,6 +70,7 @@ if unknown:
     parser.error(f"--hypotheses: unknown {sorted(unknown)}")
 comm = MPI.COMM_WORLD
 base = load_scene(scene_file, overrides)
+solid = load_scene(a.solid_scene, overrides) if "solid" in hypotheses else None
 # FFCx's JIT (setuptools) lowers the root logger to INFO: the handler shows warnings only
 # (force: importing FFCx has already installed a handler of its own)
 _handler = logging.StreamHandler()
@@ -77,8 +85,8 @@ FIGURES = ("completed", "F0_N", "P_max_N", "P_max_tared_N", "W_J", "W_tared_J",
 cases = []
 for hypothesis in hypotheses:
     for sigma in sigmas:
-        scene = base.updated({**HYPOTHESES[hypothesis], "loading.sigma_xx": sigma,
-                              "output.fields": False})
+        scene = (solid if hypothesis == "solid" else base).updated(
+            {**HYPOTHESES[hypothesis], "loading.sigma_xx": sigma, "output.fields": False})
         summary = run_scene(scene, out / "cases" / hypothesis / f"sigma_xx_{sigma:g}", comm)
         cases.append(dict(hypothesis=hypothesis, sigma_xx_Pa=sigma,
                           **{k: summary.get(k) for k in FIGURES}))
@@ -91,10 +99,11 @@ for hypothesis in hypotheses:
 #
 # The model as the gap test builds it (its band started at the point's own peak), one
 # point of the crack row at r = 1: the side load's ramp with H_yy = 0, then the opening
-# with H_xx held.
+# with H_xx held. The solid's crack-row point has free faces and no shear out of the
+# plane: it is the plane-stress point.
 points = []
 for hypothesis in hypotheses:
-    scene = base.updated(HYPOTHESES[hypothesis])
+    scene = base.updated(HYPOTHESES["plane_stress" if hypothesis == "solid" else hypothesis])
     pm = PointModel(scene_model(scene), measure=scene.model.strain)
     for sigma in sigmas:
         r = crack_row_response(pm, sigma)
@@ -104,7 +113,8 @@ for hypothesis in hypotheses:
 
 # ## The result file and the trend plot
 if comm.rank == 0:
-    result = dict(scene=str(scene_file), overrides=overrides, sigma_xx_Pa=sigmas,
+    result = dict(scene=str(scene_file), solid_scene=a.solid_scene if solid else None,
+                  overrides=overrides, sigma_xx_Pa=sigmas,
                   hypotheses=hypotheses, hypothesis_keys={h: HYPOTHESES[h] for h in hypotheses},
                   cases=cases, points=points, run=run_info(comm))
     out.mkdir(parents=True, exist_ok=True)

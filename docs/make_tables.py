@@ -17,6 +17,7 @@ a table cannot drift from its files. Result files:
 - ``results/scaling_3d/<solver>_ranks_<N>.json``: ``mpirun -n N python
   benchmarks/scaling.py --dim 3 --linear-solver <solver>``;
 - ``results/sweep_cost_quick.json``: ``benchmarks/sweep_cost.py``;
+- ``results/solid_vs_sheet_quick.json``: ``benchmarks/solid_vs_sheet.py``;
 - ``results/crack_parallel_quick/crack_parallel.json``: ``demos/crack_parallel_study.py
   docs/results/crack_parallel_quick --quick``.
 """
@@ -291,7 +292,8 @@ def _merged_studies(path: Path) -> dict:
     runs = [json.loads(f.read_text()) for f in files]
     if len({r["scene"] for r in runs}) != 1 or len({tuple(r["overrides"]) for r in runs}) != 1:
         raise ValueError(f"{path}: the studies' scenes differ")
-    return dict(scene=runs[0]["scene"], runs=[r.get("run") for r in runs],
+    solid = next((r["solid_scene"] for r in runs if r.get("solid_scene")), None)
+    return dict(scene=runs[0]["scene"], solid_scene=solid, runs=[r.get("run") for r in runs],
                 **{k: [x for r in runs for x in r[k]] for k in ("hypotheses", "cases",
                                                                  "points")})
 
@@ -352,7 +354,37 @@ def crack_parallel_table(path: Path) -> str:
     return ("\n".join(lines) + "\n\nThe changes are against each hypothesis's 0 kPa "
             "case; a case that did not complete gives its figures up to where it stopped, "
             "and no change. Computed from the table:\n\n" + "\n".join(said)
-            + f"\n\n`{Path(d['scene']).name}`. {caption(d['runs'])}\n")
+            + f"\n\n`{Path(d['scene']).name}`"
+            + (f"; solid: `{Path(d['solid_scene']).name}`" if d["solid_scene"] else "")
+            + f". {caption(d['runs'])}\n")
+
+
+def solid_table(path: Path) -> str:
+    """The quick scene as a plane-stress sheet and as a solid, P1 and P2: the elastic
+    slope, P_max and G_f against the P2 sheet's."""
+    d = json.loads(path.read_text())
+    ref = d.get("sheet_p2")
+    lines = ["| case | complete | dofs | elastic slope [N/mm] | change | P_max [N] | change "
+             "| G_f [J/m^2] | change | steps | Newton its | wall [s] |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for c in d.values():
+        slope = c["elastic_slope_N_m"]
+        lines.append(
+            f"| {c['case']} | {'yes' if c['completed'] else 'no'} | {c['n_dofs']} "
+            f"| {_num(None if slope is None else slope / 1e3, '.2f')} "
+            f"| {_change(slope, ref and ref['elastic_slope_N_m'])} "
+            f"| {_num(c['P_max_N'], '.2f')} | {_change(c['P_max_N'], ref and ref['P_max_N'])} "
+            f"| {_num(c['G_f_J_m2'], '.0f')} "
+            f"| {_change(c['G_f_J_m2'], ref and c['completed'] and ref['G_f_J_m2'])} "
+            f"| {c['n_steps']} | {c['n_newton']} | {c['wall_s']:.0f} |")
+    text = "\n".join(lines) + ("\n\nsigma_xx = 0; changes against the P2 sheet. A case "
+                               "that stopped gives its figures up to its last converged "
+                               "step (its P_max: the largest force so far) and no change "
+                               "of G_f.")
+    for c in d.values():
+        if not c["completed"]:
+            text += f" {c['case']}: stopped ({c['stop_reason']})."
+    return text + f" {caption([c.get('run') for c in d.values()])}\n"
 
 
 TABLES = {
@@ -364,6 +396,7 @@ TABLES = {
     "jit_cost.md": (jit_cost_table, RESULTS / "jit_cost.json"),
     "scaling.md": (scaling_table, RESULTS / "scaling"),
     "scaling_3d.md": (scaling_3d_table, RESULTS / "scaling_3d"),
+    "solid_vs_sheet_quick.md": (solid_table, RESULTS / "solid_vs_sheet_quick.json"),
     "sweep_cost_quick.md": (sweep_cost_table, RESULTS / "sweep_cost_quick.json"),
     "crack_parallel_quick.md": (crack_parallel_table,
                                 RESULTS / "crack_parallel_quick" / "crack_parallel.json"),
