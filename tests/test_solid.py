@@ -29,10 +29,10 @@ QUICK_3D = ROOT / "demos" / "gap_test_3d_quick.toml"
 CLI = [sys.executable, "-m", "fenics_triad.cli"]
 
 
-def _curve(path):
+def _curve(path, column="force_N"):
     with open(path) as fh:
         rows = list(csv.DictReader(fh))
-    return np.array([[float(r["displacement_m"]), float(r["force_N"])] for r in rows])
+    return np.array([[float(r["displacement_m"]), float(r[column])] for r in rows])
 
 #: a general deformation gradient: shear in every plane, out-of-plane stretch, far
 #: enough in y for some triads to be partly damaged
@@ -133,14 +133,14 @@ def test_the_solid_specimen_on_two_ranks_and_with_multigrid(tmp_path):
     partition's and the solver's, not the element's) to separation: 2 ranks give the
     serial curve to 1e-6, GMRES with algebraic multigrid the direct solver's to Newton's
     tolerance; and the symmetric half (the default) is the whole thickness with its
-    mid-plane free before anything can buckle: the first 20 steps' forces to 1%."""
+    mid-plane free before anything can buckle or the matrix damages: forces to 0.5%."""
     import shutil
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
     base = CLI + ["run", str(QUICK_3D), "--quiet", "--set", "model.degree=1",
                   "--set", "model.quadrature_degree=1"]
     mpirun = [shutil.which("mpirun"), "-n", "2", "--oversubscribe"]
     runs = {"s": ([], []), "p": (mpirun, []), "g": ([], ["solver.linear_solver=gamg"]),
-            "f": ([], ["model.out_of_plane=free", "solver.max_steps=20"])}
+            "f": ([], ["model.out_of_plane=free", "solver.max_steps=10"])}
     for name, (prefix, sets) in runs.items():
         extra = [a for k in sets for a in ("--set", k)]
         r = subprocess.run(prefix + base + extra + ["--out", str(tmp_path / name)], env=env,
@@ -152,8 +152,10 @@ def test_the_solid_specimen_on_two_ranks_and_with_multigrid(tmp_path):
     assert a.shape == b.shape == g.shape
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
     np.testing.assert_allclose(g, a, rtol=1e-4, atol=1e-4 * np.abs(a).max())
-    assert len(f) == 20 and f[-1, 1] > 0.2 * summary["P_max_N"]
+    # before the matrix damages (the meshes and the step sequences differ, and IMPL-EX's
+    # first-order error with them, once it does)
+    intact = f[_curve(tmp_path / "f" / "curve.csv", "max_omega_matrix")[:, 1] == 0]
+    assert len(intact) >= 5 and intact[-1, 1] > 0.3 * summary["P_max_N"]
     rising = a[: np.argmax(np.diff(a[:, 0]) <= 0) + 1]  # the rows before any snap-back
-    assert rising[-1, 0] >= f[-1, 0]
-    force_at = np.interp(f[:, 0], rising[:, 0], rising[:, 1])
-    np.testing.assert_allclose(f[:, 1], force_at, rtol=1e-2)
+    force_at = np.interp(intact[:, 0], rising[:, 0], rising[:, 1])
+    np.testing.assert_allclose(intact[:, 1], force_at, rtol=5e-3)
