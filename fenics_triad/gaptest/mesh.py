@@ -27,7 +27,7 @@ from mpi4py import MPI
 
 from .. import compat
 from ..errors import InputError
-from .scene import Scene
+from .scene import Scene, meshed_thickness
 
 __all__ = ["BOTTOM", "FACES", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "band_levels",
            "build_gap_test_model", "check_mesh_file", "gap_test_mesh"]
@@ -199,10 +199,7 @@ def _gap_test_mesh(scene: Scene, comm):
 
     g, m = scene.geometry, scene.mesh
     dim = scene.model.dimension
-    # a solid with its mid-plane held is meshed as its symmetric half z in [0, H0/2]
-    half = dim == 3 and scene.model.out_of_plane == "symmetric"
-    layers = 0 if dim == 2 else m.thickness_layers // 2 if half else m.thickness_layers
-    thickness = g.thickness / 2 if half else g.thickness
+    thickness, layers = meshed_thickness(scene)
     rank = 0
     if comm.rank == rank:
         gmsh.initialize()

@@ -21,8 +21,8 @@ from ..errors import InputError
 
 __all__ = ["ASSUMED", "DEFAULTS", "SCHEMA", "SECTIONS", "Geometry", "Key", "Loading",
            "MeshSettings", "ModelSettings", "OutputSettings", "Scene", "SolverSettings",
-           "apply_override", "estimated_cells", "load_scene", "reference_markdown",
-           "validate_scene"]
+           "apply_override", "estimated_cells", "load_scene", "meshed_thickness",
+           "reference_markdown", "validate_scene"]
 
 @dataclasses.dataclass(frozen=True)
 class Key:
@@ -404,6 +404,18 @@ def _check(s: Scene, source: str) -> None:
                          "point the DG1 e33 is not determined)", source)
 
 
+def meshed_thickness(s: Scene) -> tuple[float, int]:
+    """(the thickness a 3D mesh spans, its layers of cells): H0 in
+    ``mesh.thickness_layers``, or with the mid-plane held its symmetric half H0/2 in half
+    as many; (H0, 0) for a 2D sheet."""
+    g, m = s.geometry, s.mesh
+    if s.model.dimension == 2:
+        return g.thickness, 0
+    if s.model.out_of_plane == "symmetric":
+        return g.thickness / 2, m.thickness_layers // 2
+    return g.thickness, m.thickness_layers
+
+
 def estimated_cells(s: Scene) -> float:
     """Cells of the generated mesh, estimated from the sizes: band and far field at
     their sizes, the grading between them left out (the shipped scenes have 1.1-2.1x
@@ -413,9 +425,7 @@ def estimated_cells(s: Scene) -> float:
     band = (g.width / m.band_size) * (m.band_height / (m.band_cell_length or m.band_size))
     far = (g.width / m.far_size) * ((g.height - m.band_height) / m.far_size)
     # 3D: each triangle a prism per layer, each prism three tetrahedra
-    # (the symmetric half of a solid: half the layers)
-    layers = m.thickness_layers // (2 if s.model.out_of_plane == "symmetric" else 1)
-    per_triangle = 3 * layers if s.model.dimension == 3 else 1
+    per_triangle = 3 * meshed_thickness(s)[1] if s.model.dimension == 3 else 1
     return 2.0 * (band + far) * per_triangle
 
 

@@ -46,7 +46,7 @@ from .output import (
     signals_deferred,
 )
 from .record import EnergyBook, RunState
-from .scene import MeshSettings, Scene
+from .scene import MeshSettings, Scene, meshed_thickness
 
 __all__ = ["GapTest", "GapTestRun", "compile_scene", "run_scene", "scene_model"]
 
@@ -125,10 +125,9 @@ class GapTest:
         self.mesh, self.facets = msh, facets
         self.dim = msh.topology.dim
         #: what turns the forms' integrals into the specimen's (J, N): its thickness H0 in
-        #: 2D (they are per unit thickness), 1 in 3D (the mesh has it), 2 for the
-        #: symmetric half of a solid (z in [0, H0/2], the mid-plane at z = 0)
-        self.depth = g.thickness if self.dim == 2 else \
-            2.0 if scene.model.out_of_plane == "symmetric" else 1.0
+        #: 2D (they are per unit thickness), in 3D H0 over the thickness meshed (1, or 2
+        #: for the symmetric half z in [0, H0/2], the mid-plane at z = 0)
+        self.depth = g.thickness if self.dim == 2 else g.thickness / meshed_thickness(scene)[0]
         self.h_ref = m.h_ref or g.stitch_width
         self.model = scene_model(scene, triads, self.params)
         ratio = None
