@@ -102,6 +102,58 @@ def test_gamg_solves_as_mumps_and_the_lu_takes_over_when_it_stops():
     gap_test.solver.destroy()
 
 
+def _matrix(rows):
+    """A serial AIJ matrix of the given dense rows, every entry stored (a zero pivot is a
+    stored zero)."""
+    rows = np.asarray(rows, dtype=float)
+    A = PETSc.Mat().createAIJ(rows.shape, comm=MPI.COMM_SELF)
+    A.setUp()
+    for i, row in enumerate(rows):
+        A.setValues([i], np.arange(row.size, dtype=PETSc.IntType), row)
+    A.assemble()
+    return A
+
+
+@pytest.mark.serial
+def test_petsc_lu_solves_as_mumps_and_mumps_takes_over_a_bad_pivot():
+    """PETSc's own LU (no pivoting) gives MUMPS' answer on the quick scene's K without a
+    fallback; on a K with a zero pivot (its factorisation fails) and on one with tiny
+    pivots (the unpivoted LU loses the answer: the residual check) MUMPS' LU solves it,
+    counted; the next K is PETSc's again."""
+    gap_test, K = _gap_test_stiffness()
+    W = gap_test.problem.W
+    b = K.createVecLeft()
+    b.setRandom(PETSc.Random().create(MPI.COMM_WORLD))
+    x_lu, x = b.duplicate(), b.duplicate()
+    direct, own = LinearSolver("mumps", W, K), LinearSolver("petsc", W, K)
+    assert direct.set_operator() and direct.solve(b, x_lu)
+    assert own.set_operator() and own.solve(b, x) and own.n_fallbacks == 0
+    x.axpy(-1.0, x_lu)
+    assert x.norm() < 1e-10 * x_lu.norm()
+    for fallbacks, rows in ((1, [[0, 1, 0], [1, 0, 0], [0, 0, 2]]),
+                            (2, [[1e-12, 1, 0], [1, 1e-12, 0], [0, 0, 2]])):
+        A = _matrix(rows)
+        solver = LinearSolver("petsc", W, A)
+        solver.n_fallbacks = fallbacks - 1  # the count goes on from the last case
+        c, y = A.createVecs()
+        c.array[:] = [1.0, 2.0, 3.0]
+        assert solver.set_operator() and solver.solve(c, y)
+        assert solver.n_fallbacks == fallbacks
+        exact = np.linalg.solve(np.asarray(rows, dtype=float), c.array)
+        assert np.allclose(y.array, exact, rtol=1e-12, atol=0), (rows, y.array)
+        # a well-pivoted K after it is PETSc's LU's again: no fallback
+        A.setValues([0, 1], [0, 1], [[2.0, 1.0], [1.0, 2.0]])
+        A.assemble()
+        assert solver.set_operator() and solver.solve(c, y)
+        assert solver.n_fallbacks == fallbacks
+        assert np.allclose(y.array, [0.0, 1.0, 1.5], rtol=1e-12)
+        solver.destroy()
+        A.destroy()
+    for o in (direct, own, b, x, x_lu):
+        o.destroy()
+    gap_test.solver.destroy()
+
+
 def test_gamg_solves_as_mumps_in_3d():
     """The 3D multigrid (six rigid-body modes) on a clamped elastic cube: MUMPS' answer
     without a fallback."""

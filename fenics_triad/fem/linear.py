@@ -1,6 +1,10 @@
 """The linear solves of a Newton iteration: a direct LU, or Krylov with algebraic multigrid.
 
 ``mumps`` (any ranks) and ``petsc`` (PETSc's own LU, one rank, no pivoting) factorise K.
+PETSc's LU is about three times faster than MUMPS' on the gap test's 2D meshes; without
+pivoting, it fails on a zero pivot and can lose accuracy on a small one, so a ``petsc``
+factorisation that fails, or a solve whose residual exceeds ``LU_CHECK`` of the right-hand
+side's norm, is done again by MUMPS' LU of the same K, and counted (``n_fallbacks``).
 ``gamg`` is GMRES preconditioned by PETSc's smoothed-aggregation multigrid with the
 rigid-body modes of the displacement as its near-nullspace (3 in 2D, 6 in 3D). In 2D the
 unknowns are u and the cell-wise thickness strain e33, which couples to nothing but its
@@ -26,6 +30,9 @@ __all__ = ["LINEAR_SOLVERS", "OPTIONS_PREFIX", "LinearSolver", "rigid_body_modes
 log = logging.getLogger(__name__)
 
 LINEAR_SOLVERS = ("mumps", "petsc", "gamg")
+#: ``petsc``: the largest residual of a solve, relative to the right-hand side, that is
+#: kept (a larger one, from a small pivot, is solved again by MUMPS)
+LU_CHECK = 1e-9
 #: PETSc options of the ``gamg`` solver start with this, e.g.
 #: ``PETSC_OPTIONS="-triad_pc_gamg_threshold 0.02"`` (2D: ``-triad_fieldsplit_u_...``)
 OPTIONS_PREFIX = "triad_"
@@ -85,6 +92,8 @@ class LinearSolver:
         self.kind, self.A = kind, A
         self.n_fallbacks = self.krylov_iterations = 0
         self._lu = _lu_ksp(comm, A, "petsc" if kind == "petsc" else "mumps")
+        # petsc: MUMPS' LU, made when first needed, for a K that PETSc's does not serve
+        self._mumps, self._on_mumps, self._r = None, False, None
         self._lu_current = False  # the LU belongs to the current K
         self._ksp, self._split, self._Sp, self._u_modes = None, None, None, None
         if kind == "gamg":
@@ -129,13 +138,30 @@ class LinearSolver:
         self._ksp.getPC().setFieldSplitSchurPreType(PETSc.PC.SchurPreType.USER, S)
 
     def _factorise(self) -> bool:
-        try:
-            self._lu.setOperators(self.A)
-            self._lu.setUp()
-        except PETSc.Error:
-            return False
+        self._on_mumps = False
+        if not _set_up(self._lu, self.A):
+            if self.kind != "petsc":
+                return False
+            return self._to_mumps()  # a zero pivot
         self._lu_current = True
         return True
+
+    def _to_mumps(self) -> bool:
+        """petsc: MUMPS' LU of the current K instead of PETSc's."""
+        self.n_fallbacks += 1
+        if self._mumps is None:
+            self._mumps = _lu_ksp(self.A.getComm(), self.A, "mumps")
+        self._on_mumps = _set_up(self._mumps, self.A)
+        self._lu_current = self._on_mumps
+        log.debug("PETSc's LU does not serve this K: MUMPS' LU")
+        return self._on_mumps
+
+    def _lu_solve(self, b, x) -> bool:
+        try:
+            (self._mumps if self._on_mumps else self._lu).solve(b, x)
+        except PETSc.Error:
+            return False
+        return bool(np.isfinite(x.norm()))
 
     def solve(self, b, x) -> bool:
         """x = K^-1 b; False if no solve gives a finite x."""
@@ -154,16 +180,34 @@ class LinearSolver:
                       self._ksp.getConvergedReason(), self._ksp.getIterationNumber())
             if not self._factorise():
                 return False
-        try:
-            self._lu.solve(b, x)
-        except PETSc.Error:
-            return False
-        return bool(np.isfinite(x.norm()))
+        ok = self._lu_solve(b, x)
+        if self.kind == "petsc" and not self._on_mumps and not (ok and self._accurate(b, x)):
+            return self._to_mumps() and self._lu_solve(b, x)
+        return ok
+
+    def _accurate(self, b, x) -> bool:
+        """|b - K x| <= LU_CHECK |b|: PETSc's LU without pivoting kept its accuracy."""
+        if self._r is None:
+            self._r = b.duplicate()
+        self.A.mult(x, self._r)
+        self._r.axpy(-1.0, b)
+        return self._r.norm() <= LU_CHECK * b.norm()
 
     def destroy(self) -> None:
-        for obj in (self._lu, self._ksp, self._Sp, self._u_modes, *(self._split or ())):
+        for obj in (self._lu, self._mumps, self._r, self._ksp, self._Sp, self._u_modes,
+                    *(self._split or ())):
             if obj is not None:
                 obj.destroy()
+
+
+def _set_up(ksp, A) -> bool:
+    """Factorise A with an LU ``ksp``; False if the factorisation fails."""
+    try:
+        ksp.setOperators(A)
+        ksp.setUp()
+    except PETSc.Error:
+        return False
+    return True
 
 
 def _lu_ksp(comm, A, package: str):

@@ -234,8 +234,9 @@ class SolverSettings:
                                      "below this")
     max_staggers: int = _count(30, "staggered: fixed-point passes per step before a cut")
     linear_solver: str = _choice("mumps", "solves of the Newton steps: MUMPS' LU, PETSc's "
-                                 "own LU (one rank only), or GMRES with algebraic "
-                                 "multigrid (MUMPS where it does not converge)",
+                                 "own LU (one rank only; MUMPS where a pivot fails it), "
+                                 "or GMRES with algebraic multigrid (MUMPS where it does "
+                                 "not converge)",
                                  "mumps", "petsc", "gamg")
     rtol: float = _frac(1.0e-6, "Newton: residual norm relative to the unconstrained one",
                         high_open=True)
