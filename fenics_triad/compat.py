@@ -224,6 +224,30 @@ def _interrupt_safe_compile(jit_options):
         raise
 
 
+def settle_coordinate_element(msh) -> None:
+    """Give the mesh's coordinate element the Lagrange variant FFCx gives it.
+
+    FFCx 0.5 sets an unset variant to "equispaced" in place, on the mesh's UFL domain, as
+    it compiles the first form on that mesh. The element is part of the signature that
+    names every later module in the cache, and of the names of the kernels in it. A form
+    compiled in one thread while an Expression is named in another gives the Expression's
+    module and its kernel names from the two elements: the build fails, or the cache
+    keeps a module that no later run can load. Settled once before compiling, the
+    element is what FFCx would make it and no compile changes it. Basix elements (0.7+)
+    are not changed by FFCx: nothing to do."""
+    if _NEW:
+        return
+    domain = msh.ufl_domain()
+    element = domain._ufl_coordinate_element
+    sub = getattr(element, "_sub_element", None)
+    if sub is None or sub._variant is not None:
+        return
+    # the element FFCx's form analysis puts in its place
+    domain._ufl_coordinate_element = ufl.VectorElement(ufl.FiniteElement(
+        element.family(), element.cell(), element.degree(), element.quadrature_scheme(),
+        variant="equispaced"))
+
+
 def form(a, form_options=None, jit_options=None):
     """fem.form with compiler and JIT options under either release's keywords."""
     with _interrupt_safe_compile(jit_options):

@@ -202,3 +202,64 @@ def test_forms_read_the_damage_of_the_histories_they_hold(scheme):
     r3 = fem_petsc.assemble_vector(inline)
     r3.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
     assert (r1 - r3).norm() <= 1e-10 * r1.norm()
+
+
+@pytest.mark.parametrize("settled", [True, False])
+def test_an_expression_keeps_its_cache_name_while_a_form_on_its_mesh_compiles(
+        settled, shared_tmp, monkeypatch):
+    """FFCx 0.5 changes a mesh's coordinate element as it compiles the first form on it,
+    and with it the name of every Expression's module and kernels; a JitBatch settles the
+    element first, so that an Expression named while a form compiles in another thread
+    gets one name. Not settled, the names change on 0.5 (the negative control)."""
+    import ffcx.naming
+
+    # each rank compiles for itself (under MPI only the first rank's compile changes it)
+    cache = shared_tmp("settle") / f"rank{MPI.COMM_WORLD.rank}"
+    monkeypatch.setitem(compat.JIT_OPTIONS, "cache_dir", str(cache))
+    msh = dmesh.create_rectangle(MPI.COMM_SELF, [[0, 0], [1, 1]], [2, 2])
+    u = fem.Function(compat.vector_space(msh))
+    e = (ufl.inner(u, u), compat.quadrature_points(msh, 1))
+    if settled:
+        compat.settle_coordinate_element(msh)
+    before = ffcx.naming.compute_signature([e], "")
+    compat.form(ufl.inner(u, u) * ufl.dx(domain=msh))
+    changes = not settled and not hasattr(fem, "functionspace")  # FFCx 0.5 only
+    assert (ffcx.naming.compute_signature([e], "") != before) == changes
+
+
+def test_a_jit_batch_compiles_side_by_side_what_one_after_another_compiles(
+        shared_tmp, monkeypatch):
+    """A JitBatch's threads (on the first rank) compile every job ahead, into the cache
+    modules that compiles one after another write, with the same residual, and the
+    process keeps its working directory and stdout (cffi and FFCx swap both while they
+    build); a job's error reaches the caller."""
+    import os
+    import sys
+
+    from fenics_triad.fem.jit import JitBatch
+
+    p = _problem(MPI.COMM_WORLD, scheme="implex", n=3)
+    _state(p)
+    J = ufl.derivative(p.R_internal, p.w, ufl.TrialFunction(p.W))
+    cwd, stdout = os.getcwd(), sys.stdout
+    built = {}
+    for workers in (1, 3):
+        cache = shared_tmp(f"jit{workers}")
+        monkeypatch.setitem(compat.JIT_OPTIONS, "cache_dir", str(cache))
+        batch = JitBatch(p.mesh, workers=workers)
+        jobs = [batch.add(compat.form, p.R_internal), batch.add(compat.form, J, first=True),
+                batch.add(compat.expression, p.H[0, 0], p.q_points)]
+        batch.compile()
+        assert os.getcwd() == cwd and sys.stdout is stdout
+        assert batch.n_ahead == (3 if workers > 1 and p.mesh.comm.rank == 0 else 0)
+        b = fem_petsc.assemble_vector(jobs[0].value)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        built[workers] = (sorted(c.name for c in cache.glob("*.so")), b.norm())
+    assert len(built[1][0]) >= 3 and built[3][0] == built[1][0]
+    assert built[1][1] > 0 and abs(built[3][1] - built[1][1]) <= 1e-12 * built[1][1]
+    batch = JitBatch(p.mesh, workers=2)
+    batch.add(compat.form, p.R_internal)
+    batch.add(lambda: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        batch.compile()
+    assert os.getcwd() == cwd and sys.stdout is stdout

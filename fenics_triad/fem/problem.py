@@ -35,6 +35,7 @@ from .. import compat
 from ..model.constitutive import TriadComposite
 from ..model.elasticity import isotropic_stress
 from ..model.kinematics import deformation_gradient, strain
+from .jit import JitBatch, Job
 
 __all__ = ["SCHEMES", "TriadProblem", "cell_widths", "crack_band_ratio"]
 
@@ -181,8 +182,10 @@ class TriadProblem:
 
         # the cells whose release dissipation control measures (None: all of them)
         self.release_region = None if isinstance(release, bool) else release
+        # every form and Expression is compiled at the end, side by side (JitBatch)
+        jit = JitBatch(msh)
         damage, damage_t, damage_psi, broken_psi = self._history_forms(
-            quadrature_degree, r, damage_cap, release is not False)
+            quadrature_degree, r, damage_cap, release is not False, jit)
         self.damage = damage
         # Residual and tangent share the capped damage (a residual stiffness of 1 - cap,
         # Abaqus' DMAX): with damage at exactly 1 a node inside a broken band floats and
@@ -203,39 +206,50 @@ class TriadProblem:
         # The dead load is a form of its own: the model's residual is then one compiled
         # kernel for every sigma_xx, and the load's is a few lines (a facet integral).
         # Its derivative is zero, so the tangent is R's either way.
-        self._external = None if external is None else compat.form(external(v))
-        self._external_vec = None if external is None else \
-            fem_petsc.create_vector(self._external)
+        self._external = None if external is None else jit.add(compat.form, external(v))
         du = ufl.TrialFunction(self.W)
         if self._split is None:  # the history is fixed during a solve: T depends on H alone
             J = self._tangent_at_fixed_history(self.T, dw, du) * self.dx
         else:
             J = ufl.derivative(R, self.w, du)
-        self._energy_forms(damage_psi, broken_psi)
+        self._energy_forms(damage_psi, broken_psi, jit)
+        # the largest kernels first: the Jacobian and the release's gradient
         if self._split is not None:
-            self._split_forms = {"residual": compat.CellSplitForm(R, msh),
-                                 "jacobian": compat.CellSplitForm(J, msh)}
+            split = functools.partial(jit.add, compat.CellSplitForm)
+            forms = {"residual": split(R, msh), "jacobian": split(J, msh, first=True)}
             if self._release is not None:
                 rel = self._release * dxs(ACTIVE)
-                self._split_forms.update(
-                    release_form=compat.CellSplitForm(rel, msh),
-                    release_gradient=compat.CellSplitForm(
-                        ufl.derivative(rel, self.w, ufl.TestFunction(self.W)), msh))
+                forms.update(release_form=split(rel, msh), release_gradient=split(
+                    ufl.derivative(rel, self.w, ufl.TestFunction(self.W)), msh, first=True))
+        else:
+            forms = {"residual": jit.add(compat.form, R),
+                     "jacobian": jit.add(compat.form, J, first=True)}
+        self._output_expr = self._build_output_expr(jit)
+        F2 = self.F
+        detF = F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0] if self.plane else ufl.det(F2)
+        # det F alone: which points are broken is known from the history (min_jacobian),
+        # and the damage laws in this kernel made it most of a Newton iteration's cost
+        self._jacobian_expr = jit.add(compat.expression, detF, self.q_points)
+        self._damage_cap = damage_cap
+        self._damage_memo = []
+        jit.compile()
+        # the attributes that hold a job until now get its form or Expression
+        for name, value in list(vars(self).items()):
+            if isinstance(value, Job):
+                setattr(self, name, value.value)
+        self._external_vec = None if external is None else \
+            fem_petsc.create_vector(self._external)
+        if self.stored_energy_form is not None:
+            self._psi_cells = fem_petsc.create_vector(self.stored_energy_form)
+        if self._split is not None:
+            self._split_forms = {k: job.value for k, job in forms.items()}
             n_cells = compat.num_local_cells(msh)
             self._active = np.ones(n_cells, dtype=bool)
             self._frozen = np.zeros(self.kappa_old.x.array.size, dtype=bool)
             self._forms = {k: f.split(self._active) for k, f in self._split_forms.items()}
         else:
-            self._forms = {"residual": compat.form(R), "jacobian": compat.form(J),
-                           "release_form": None, "release_gradient": None}
-        self._output_expr = self._build_output_expr()
-        F2 = self.F
-        detF = F2[0, 0] * F2[1, 1] - F2[0, 1] * F2[1, 0] if self.plane else ufl.det(F2)
-        # det F alone: which points are broken is known from the history (min_jacobian),
-        # and the damage laws in this kernel made it most of a Newton iteration's cost
-        self._jacobian_expr = compat.expression(detF, self.q_points)
-        self._damage_cap = damage_cap
-        self._damage_memo = []
+            self._forms = {k: job.value for k, job in forms.items()}
+            self._forms.update(release_form=None, release_gradient=None)
 
     def _tangent_at_fixed_history(self, T, dw, du):
         """The derivative of :meth:`_virtual_work` in w along du where T is a function of H
@@ -354,7 +368,7 @@ class TriadProblem:
         return self._frozen.copy() if self._split is not None else \
             np.zeros(self.kappa_old.x.array.size if self.has_history else 0, dtype=bool)
 
-    def _energy_forms(self, damage_psi, broken_psi):
+    def _energy_forms(self, damage_psi, broken_psi, jit):
         """The secant energy per owned cell, the matrix's and the yarns' (a DG0 test
         function tells it by place): the stored energy where a potential exists; damage
         growing at a fixed state releases it (the dissipation)."""
@@ -369,12 +383,12 @@ class TriadProblem:
         if model.has_potential or model.n_history:
             V0 = compat.cell_vector_space(msh, 2)
             v0 = ufl.TestFunction(V0)
-            self.stored_energy_form = compat.form((psi_m * v0[0] + psi_y * v0[1]) * self.dx)
-            self._psi_cells = fem_petsc.create_vector(self.stored_energy_form)
+            self.stored_energy_form = jit.add(compat.form,
+                                              (psi_m * v0[0] + psi_y * v0[1]) * self.dx)
             n_owned = msh.topology.index_map(msh.topology.dim).size_local
             self._owned_cell_dofs = compat.cell_dofs(V0)[:n_owned, 0]
 
-    def _history_forms(self, quadrature_degree, r, damage_cap, release):
+    def _history_forms(self, quadrature_degree, r, damage_cap, release, jit):
         """The history's Quadrature functions and Expressions, and the damage in the forms:
         (damage, capped damage, the secant energy's damage, its broken condition).
         ``release``: also the release form and its derivative (implicit scheme)."""
@@ -403,7 +417,8 @@ class TriadProblem:
                 kappa = ufl.as_vector([ufl.max_value(self.kappa_lower[i],
                                                      ufl.min_value(d, self.kappa_upper[i]))
                                        for i, d in enumerate(drive)])
-                self._drive_expr = compat.expression(ufl.as_vector(drive), self.q_points)
+                self._drive_expr = jit.add(compat.expression, ufl.as_vector(drive),
+                                           self.q_points)
             # the histories fixed during a solve reach the forms as their damage
             field = functools.partial(_DamageField, msh, model,
                                       quadrature_degree=quadrature_degree)
@@ -426,10 +441,10 @@ class TriadProblem:
                 kappa_impl = model.history_update(self.H, self.kappa_old)
                 if self.broken is not None:  # a broken point keeps its history
                     kappa_impl = ufl.conditional(self.broken, self.kappa_trial, kappa_impl)
-                self._kappa_expr = compat.expression(kappa_impl, self.q_points)
+                self._kappa_expr = jit.add(compat.expression, kappa_impl, self.q_points)
             omega_m, omega_mu = model.damage(self._kappa_eval, r, measure)
-            self._damage_expr = compat.expression(
-                ufl.as_vector([omega_m if omega_m is not None else 0.0]
+            self._damage_expr = jit.add(
+                compat.expression, ufl.as_vector([omega_m if omega_m is not None else 0.0]
                               + [o if o is not None else 0.0 for o in omega_mu]), self.q_points)
             self._damage_n = damage_n
             if scheme == "implicit":
@@ -733,13 +748,13 @@ class TriadProblem:
         return ufl.as_tensor([[ufl.conditional(self.broken, self._T_res[i, j], sigma[i, j])
                                for j in range(3)] for i in range(3)])
 
-    def _build_output_expr(self):
+    def _build_output_expr(self, jit):
         # the stresses only: the damage outputs come from the damage Expression. Fields
         # are written every few steps, so its kernel's speed does not count: -O0 compiles
         # it in a third of -O1's time
         s = self.cauchy_stress()
-        return compat.expression(ufl.as_vector([s[0, 0], s[1, 1]]), self.q_points,
-                                 jit_options={"cffi_extra_compile_args": ["-O0", "-g0"]})
+        return jit.add(compat.expression, ufl.as_vector([s[0, 0], s[1, 1]]), self.q_points,
+                       jit_options={"cffi_extra_compile_args": ["-O0", "-g0"]})
 
     OUTPUT_NAMES = ("omega_matrix", "omega_yarn_max", "omega_yarn_mean", "sigma_xx_Pa",
                     "sigma_yy_Pa")
