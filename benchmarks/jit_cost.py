@@ -1,6 +1,6 @@
 """Cold JIT time and form size per effect set (each on an empty cache).
 
-    python benchmarks/jit_cost.py [SCENE]
+    python benchmarks/jit_cost.py [SCENE] [--only NAME ...]
 
 Prints one JSON object: for each effect set (and the full model under dissipation
 control, whose forms path following adds) the seconds to build the problem's forms and
@@ -10,6 +10,7 @@ length of the history vector (0: no Quadrature history at all).
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import tempfile
@@ -42,11 +43,18 @@ SETS = {
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    scene_file = argv[0] if argv else str(ROOT / "demos" / "gap_test_quick.toml")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scene", nargs="?", default=str(ROOT / "demos" / "gap_test_quick.toml"))
+    ap.add_argument("--only", action="append", choices=list(SETS), metavar="NAME",
+                    help="measure this effect set only (repeatable); one of: "
+                    + ", ".join(repr(k) for k in SETS))
+    a = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    scene_file = a.scene
     comm = MPI.COMM_WORLD
     out = {}
     for name, over in SETS.items():
+        if a.only and name not in a.only:
+            continue
         with tempfile.TemporaryDirectory() as cache:
             compat.JIT_OPTIONS["cache_dir"] = comm.bcast(cache, root=0)
             t0 = time.perf_counter()
@@ -57,6 +65,8 @@ def main(argv=None):
             out[name] = dict(cold_jit_s=cold, jit_forms_s=gap_test.jit_s, residual_ufl_nodes=nodes,
                              n_history=gap_test.model.n_history)
             gap_test.solver.destroy()
+            # the first rank removes the cache: not while another still reads from it
+            comm.Barrier()
     if comm.rank == 0:
         print(json.dumps(dict(scene=scene_file, effect_sets=out, run=run_info(comm)), indent=1))
 

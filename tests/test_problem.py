@@ -227,6 +227,28 @@ def test_an_expression_keeps_its_cache_name_while_a_form_on_its_mesh_compiles(
     assert (ffcx.naming.compute_signature([e], "") != before) == changes
 
 
+def test_the_first_rank_compiles_on_the_cores_of_the_ranks_of_its_node():
+    """Under MPI the ranks of a node wait while the first compiles: it and the threads it
+    starts run on all their cores (mpirun binds each rank to one), then on its own again."""
+    import os
+    import threading
+
+    from fenics_triad.fem import jit
+
+    own = os.sched_getaffinity(0)
+    cores = jit._node_cores(MPI.COMM_WORLD)
+    # the tests run on one node
+    assert cores == set().union(*MPI.COMM_WORLD.allgather(own)) and own <= cores
+    seen = []
+    with jit._on_cores(cores):
+        inside = os.sched_getaffinity(0)
+        t = threading.Thread(target=lambda: seen.append(os.sched_getaffinity(0)))
+        t.start()
+        t.join()
+    assert inside == cores and seen == [cores]
+    assert os.sched_getaffinity(0) == own
+
+
 def test_a_jit_batch_compiles_side_by_side_what_one_after_another_compiles(
         shared_tmp, monkeypatch):
     """A JitBatch's threads (on the first rank) compile every job ahead, into the cache

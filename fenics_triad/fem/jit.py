@@ -106,15 +106,16 @@ class JitBatch:
     """Compiles on one mesh collected with :meth:`add`, then done together by
     :meth:`compile`.
 
-    ``workers``: threads on the first rank (default: the cores this process may use, at
-    most 4; 1 compiles one after another). Jobs added with ``first=True`` start first: the
+    ``workers``: threads on the first rank (default: the cores it may use, at most 4; 1
+    compiles one after another). Under MPI the first rank compiles on the cores of every
+    rank on its node while they wait (``mpirun`` binds each rank to a core of its own),
+    and is put back on its own after. Jobs added with ``first=True`` start first: the
     largest kernels, so that the rest fill the other threads meanwhile.
     """
 
     def __init__(self, mesh, workers: int | None = None):
-        if workers is None:
-            workers = min(4, len(os.sched_getaffinity(0)))
-        self.mesh, self.comm, self.workers = mesh, mesh.comm, max(1, int(workers))
+        self.mesh, self.comm = mesh, mesh.comm
+        self.workers = None if workers is None else max(1, int(workers))
         self._jobs: list[tuple[bool, Job]] = []
         #: compiles done ahead by the last :meth:`compile` on this rank
         self.n_ahead = 0
@@ -135,10 +136,19 @@ class JitBatch:
         self.n_ahead, compiled = 0, {}
         # on every rank: the names a module gets then do not depend on what was first
         compat.settle_coordinate_element(self.mesh)
-        if self.workers > 1 and len(jobs) > 1:
+        cores = _node_cores(self.comm)
+        # the first rank's choice: every rank takes part in the barrier below or none
+        workers = self.comm.bcast(self.workers or min(4, len(cores)), root=0)
+        if workers > 1 and len(jobs) > 1:
             if self.comm.rank == 0:
-                calls = {j: j.jit_call() for j in jobs}
-                compiled = self._compile_ahead({j: c for j, c in calls.items() if c})
+                try:
+                    calls = {j: j.jit_call() for j in jobs}
+                    with _on_cores(cores):
+                        compiled = self._compile_ahead(
+                            {j: c for j, c in calls.items() if c}, workers)
+                except Exception as e:  # the jobs' own runs compile (and raise) it
+                    # an error leaving this rank here would leave the others waiting
+                    log.warning("compiling ahead failed: %s", e)
             # the other ranks wait without spinning (MPI's barrier would hold a core the
             # compilers could use)
             done = self.comm.Ibarrier()
@@ -149,7 +159,7 @@ class JitBatch:
         for job in jobs:
             job.run(compiled.get(job))
 
-    def _compile_ahead(self, calls: dict) -> dict:
+    def _compile_ahead(self, calls: dict, workers: int) -> dict:
         """The recorded calls compiled in threads: {job: the entry point's result}."""
         from dolfinx import jit
 
@@ -163,8 +173,7 @@ class JitBatch:
 
         _import_build_tools()
         with _in_cache_dir(), _stdout_kept():
-            pool = concurrent.futures.ThreadPoolExecutor(self.workers,
-                                                         thread_name_prefix="jit")
+            pool = concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix="jit")
             try:
                 futures = {j: pool.submit(compile_one, c) for j, c in calls.items()}
                 compiled = {j: f.result() for j, f in futures.items()}
@@ -175,6 +184,34 @@ class JitBatch:
         compiled = {j: r for j, r in compiled.items() if r is not None}
         self.n_ahead = len(compiled)
         return compiled
+
+
+def _node_cores(comm) -> set[int]:
+    """The cores this rank may use, and under MPI those of every rank on its node."""
+    cores = set(os.sched_getaffinity(0))
+    if comm.size == 1:
+        return cores
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    try:
+        return set().union(*node.allgather(cores))
+    finally:
+        node.Free()
+
+
+@contextlib.contextmanager
+def _on_cores(cores: set[int]):
+    """This thread, the threads it starts and their compilers on ``cores``; its own
+    cores put back after."""
+    own = os.sched_getaffinity(0)
+    try:
+        os.sched_setaffinity(0, cores)
+    except OSError:  # not ours to use (a cpuset narrower than the ranks' masks)
+        cores = own
+    try:
+        yield
+    finally:
+        if cores != own:
+            os.sched_setaffinity(0, own)
 
 
 def _import_build_tools() -> None:
