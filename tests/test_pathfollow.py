@@ -624,6 +624,37 @@ def test_points_that_cycle_follow_their_drive_or_are_held(hold):
                                   np.maximum(kappa_n, p.drive_values())[free])
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_point_is_switched_alone_in_a_cell_of_several(dim):
+    """HistoryBounds.switch and mismatch work point by point where a cell has several
+    quadrature points (a degree-2 rule): switching one point changes its components
+    and no other's, and the mismatch has one entry per point."""
+    from fenics_triad.fem.solver import HistoryBounds
+    effects = Effects(True, True, True, False)
+    model = TriadComposite(triads=from_directions([[0.0, 1.0, 0.0]], [1.0]),
+                           effects=effects, plane=dim == 2)
+    comm = MPI.COMM_WORLD
+    msh = dmesh.create_rectangle(comm, [[0, 0], [1, 1]], [2, 2]) if dim == 2 else \
+        dmesh.create_box(comm, [[0, 0, 0], [1, 1, 1]], [1, 1, 1])
+    p = TriadProblem(msh, model, "hencky", degree=2, quadrature_degree=2,
+                     scheme="implicit", release=True)
+    _set_stretch(p, (1.0, 1.10), dim)
+    bounds = HistoryBounds(p, hold=True, margin=None)
+    n_cells = compat.num_local_cells(msh)
+    n_points = p.kappa_old.x.array.size // model.n_history
+    assert n_points > n_cells  # several points per cell
+    p.hold_history(np.ones(p.kappa_old.x.array.size, dtype=bool))
+    _, _, per_point = bounds.mismatch()
+    assert per_point.shape == (n_points,)
+    chosen = np.zeros(n_points, dtype=bool)
+    chosen[n_points // 2 + 1] = True
+    bounds.switch(chosen)
+    held, following = p.history_mode()
+    comp = p.history_components(chosen)
+    assert comp.sum() == model.n_history
+    assert following[comp].all() and not following[~comp].any() and held[~comp].all()
+
+
 def _vector(form):
     b = fem_petsc.assemble_vector(form)
     b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)

@@ -610,6 +610,20 @@ class TriadProblem:
         kn = self.kappa_old.x.array
         self.follow_history(~held & (self.drive_values() >= kn - rtol * np.abs(kn)))
 
+    def history_components(self, points: np.ndarray) -> np.ndarray:
+        """The history components (a mask in the history's layout) of these local
+        quadrature points (a mask per point, cell by cell, as :meth:`point_rows` orders
+        them)."""
+        index = self._q_index.reshape(points.size, -1)
+        mask = np.zeros(self.kappa_old.x.array.size, dtype=bool)
+        mask[index[np.asarray(points, dtype=bool)].ravel()] = True
+        return mask
+
+    def point_rows(self, values: np.ndarray) -> np.ndarray:
+        """Values per cell (an Expression's layout: cells x (points x values)) as one row
+        per quadrature point."""
+        return values.reshape(self._q_index.size // self.model.n_history, -1)
+
     def history_mode(self) -> tuple[np.ndarray, np.ndarray]:
         """(held, following) masks of the components whose bounds are set."""
         lo, up = self.kappa_lower.x.array, self.kappa_upper.x.array

@@ -180,10 +180,11 @@ class HistoryBounds:
         forms = p.history_in_forms(drive)
         kn = p.kappa_old.x.array
         omega = p.damage_values(forms)
-        d = np.abs(p.damage_values(np.maximum(kn, drive)) - omega).max(axis=1) \
+        # per quadrature point: a cell of several points is switched point by point
+        d = p.point_rows(np.abs(p.damage_values(np.maximum(kn, drive)) - omega)).max(axis=1) \
             if drive.size else np.zeros(0)
-        heal = np.maximum(p.damage_values(kn) - omega, 0.0).max(axis=1) if drive.size \
-            else np.zeros(0)
+        heal = p.point_rows(np.maximum(p.damage_values(kn) - omega, 0.0)).max(axis=1) \
+            if drive.size else np.zeros(0)
         comm = p.mesh.comm
         worst = comm.allreduce(float(d.max()) if d.size else 0.0, op=MPI.MAX)
         healed = comm.allreduce(float(heal.max()) if heal.size else 0.0, op=MPI.MAX)
@@ -192,7 +193,7 @@ class HistoryBounds:
     def switch(self, points: np.ndarray) -> None:
         """At these points, held components follow their drive and following ones are held."""
         p = self.p
-        comp = np.repeat(points, p.model.n_history)
+        comp = p.history_components(points)
         held, following = p.history_mode()
         p.follow_history(comp & held)
         p.hold_history(comp & following)
