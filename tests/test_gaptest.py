@@ -285,6 +285,33 @@ def test_halving_the_step_tolerance_moves_P_max_and_G_f_below_2_percent(tmp_path
     assert s[1]["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.02)
 
 
+def test_the_symmetric_half_carries_the_whole_specimen_s_load(shared_tmp):
+    """model.left_right "symmetric": the right half x >= 0 with u_x = 0 on the cut. Its
+    doubled force follows the whole specimen's through the sigma_xx ramp (the Poisson
+    pre-load F0) and the elastic opening, within the two meshes' difference (a half
+    with its cut free, or its force not doubled, is far off); one crack tip stands for
+    both."""
+    # the far field finer than the quick scene's: the two meshes' grading apart
+    keys = ["loading.sigma_xx=384e3", "solver.max_steps=3", "mesh.far_size=4e-3"]
+    out = {}
+    for lr in ("whole", "symmetric"):
+        d = shared_tmp(f"left_right_{lr}")
+        s = run_scene(load_scene(QUICK, keys + [f'model.left_right="{lr}"']), d)
+        assert s["n_steps"] >= 3
+        with open(d / "curve.csv") as fh:
+            out[lr] = s, _curve(d / "curve.csv"), list(csv.DictReader(fh))
+    (whole, cw, _), (half, ch, rows) = out["whole"], out["symmetric"]
+    assert half["n_dofs"] < 0.7 * whole["n_dofs"]
+    assert half["F0_N"] > 1.0
+    assert half["F0_N"] == pytest.approx(whole["F0_N"], rel=5e-3)
+    # the elastic opening: force against grip travel
+    opening = ch[:, 1] > 2 * half["F0_N"]
+    assert opening.sum() >= 2
+    assert ch[opening, 1] == pytest.approx(np.interp(ch[opening, 0], cw[:, 0], cw[:, 1]),
+                                           rel=5e-3)
+    assert all(r["crack_left_m"] == r["crack_right_m"] for r in rows)
+
+
 def test_passes_that_halving_does_not_settle_are_not_cut_again(tmp_path, monkeypatch, caplog):
     """Staggered passes whose change halving the step does not reduce are finished at the
     step (the jump rule), and the next step is not cut for them again: cutting every

@@ -12,6 +12,7 @@ from dolfinx import fem
 
 from fenics_triad import compat
 from fenics_triad.fem.problem import crack_band_ratio
+from fenics_triad.gaptest import mesh as gmesh
 from fenics_triad.gaptest.mesh import BOTTOM, LEFT, NOTCH, RIGHT, SIDE_FREE, TOP, gap_test_mesh
 from fenics_triad.gaptest.scene import validate_scene
 
@@ -43,6 +44,34 @@ def test_areas_and_boundary_lengths(specimen):
     for tag, length in ((BOTTOM, W), (TOP, W), (LEFT, clipped), (RIGHT, clipped),
                         (SIDE_FREE, 2 * (L - clipped)), (NOTCH, 2 * (c0 + wn))):
         assert _integral(one * ds(tag)) == pytest.approx(length, rel=1e-12), tag
+
+
+def test_the_symmetric_half_is_the_right_half_with_its_cut_tagged():
+    """model.left_right "symmetric": x >= 0 only, the area and boundary lengths half
+    the whole's (one clip side, half the slot), the cut x = 0 tagged SYMMETRY but for
+    the slot's mouth, and the crack row as in the whole."""
+    data = {**SCENE, "model": {"left_right": "symmetric"}}
+    scene = validate_scene(data)
+    msh, facets = gap_test_mesh(scene)
+    g, s = scene.geometry, scene.mesh.band_size
+    W, L, c0, wn = g.width, g.height, g.notch_length, g.notch_width
+    x = msh.geometry.x[:, 0]
+    assert MPI.COMM_WORLD.allreduce(float(x.min()), op=MPI.MIN) == pytest.approx(0, abs=1e-14)
+    one = fem.Constant(msh, compat.ScalarType(1.0))
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=facets)
+    assert _integral(one * ufl.dx(domain=msh)) == pytest.approx((W * L - c0 * wn) / 2,
+                                                                rel=1e-12)
+    clipped = g.clip_extent * L - g.clip_gap
+    for tag, length in ((BOTTOM, W / 2), (TOP, W / 2), (LEFT, 0.0), (RIGHT, clipped),
+                        (SIDE_FREE, L - clipped), (NOTCH, c0 + wn),
+                        (gmesh.SYMMETRY, L - wn)):
+        assert _integral(one * ds(tag)) == pytest.approx(length, rel=1e-12, abs=1e-15), tag
+    n = msh.topology.index_map(2).size_local
+    centre = compat.cell_nodes(msh)[:n].mean(axis=1)
+    x0 = c0 / 2 + s
+    row = (np.abs(centre[:, 1]) < s / 2) & (centre[:, 0] > x0)
+    area = MPI.COMM_WORLD.allreduce(float(row.sum()) * 0.5 * s * s, op=MPI.SUM)
+    assert area == pytest.approx((W / 2 - x0) * s, rel=1e-9)
 
 
 def test_crack_row_is_one_structured_row_of_band_size(specimen):

@@ -235,7 +235,9 @@ def dissipation_phase(gap_test: GapTest, run: GapTestRun) -> str:
     then steps of released secant energy (fem/pathfollow.py), back to opening control where a
     crack arrests, and the last of the ligament under grip control."""
     solver, sol, state = gap_test.solver, gap_test.scene.solver, run.state
-    path = DissipationPath(solver, gap_test.path_settings, perturb=gap_test.break_symmetry)
+    # the symmetric half has no left tip to bifurcate with
+    perturb = gap_test.break_symmetry if gap_test.mirror == 1 else None
+    path = DissipationPath(solver, gap_test.path_settings, perturb=perturb)
     if state.path is not None:  # a restart
         path.restore(state.path, run.saved)
     while state.opening_steps < sol.max_steps:

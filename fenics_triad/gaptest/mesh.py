@@ -29,10 +29,11 @@ from .. import compat
 from ..errors import InputError
 from .scene import Scene, meshed_thickness
 
-__all__ = ["BOTTOM", "FACES", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "TOP", "band_levels",
+__all__ = ["BOTTOM", "FACES", "LEFT", "NOTCH", "RIGHT", "SIDE_FREE", "SYMMETRY", "TOP",
+           "band_levels",
            "build_gap_test_model", "check_mesh_file", "gap_test_mesh"]
 
-BOTTOM, TOP, LEFT, RIGHT, NOTCH, SIDE_FREE, FACES = 1, 2, 3, 4, 5, 6, 7
+BOTTOM, TOP, LEFT, RIGHT, NOTCH, SIDE_FREE, FACES, SYMMETRY = 1, 2, 3, 4, 5, 6, 7, 8
 
 
 def _side_levels(L, clip_extent, clip_gap, gauge):
@@ -60,9 +61,10 @@ def band_levels(band_size, band_height, side_levels=()):
 def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_width=0.5e-3,
                          far_size=4e-3, band_size=1e-3, band_height=8e-3, clip_extent=1.0,
                          clip_gap=0.0, band_cell_length=0.0, notch_size=0.0,
-                         thickness=0.0, layers=0):
+                         thickness=0.0, layers=0, half=False):
     """Build the specimen in the current gmsh model and mesh it: 2D (triangles), or with
-    ``layers`` > 0 extruded to a ``thickness`` in that many layers (tetrahedra).
+    ``layers`` > 0 extruded to a ``thickness`` in that many layers (tetrahedra);
+    ``half``: its right half x >= 0 only, the cut x = 0 tagged SYMMETRY.
 
     The band's cells are ``band_size`` high and ``band_cell_length`` long along x
     (0 = ``band_size``): the crack band's width and the ligament's resolution apart.
@@ -102,7 +104,8 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
         return max(1, round(length / size))
 
     surfaces, structured = [], []
-    for sign in (1, -1):  # the right and the left ligament
+    signs = (1,) if half else (1, -1)
+    for sign in signs:  # the right and the left ligament
         for y_lo, y_hi in zip(rows, rows[1:]):
             corners = [(sign * x0, y_lo), (sign * W, y_lo), (sign * W, y_hi), (sign * x0, y_hi)]
             loop = chain(corners + corners[:1])
@@ -112,16 +115,27 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
             surf = geo.addPlaneSurface([geo.addCurveLoop(loop)])
             structured.append((surf, [point(*p) for p in corners]))
     # the slot, with points at x = 0 on both faces: the crack-opening gauge
-    slot = [(-c, -w), (0, -w), (c, -w), (c, w), (0, w), (-c, w)]
-    notch = chain(slot + slot[:1])
-    core = ([(-x0, -b), (x0, -b)] + [(x0, y) for y in rows[1:]] + [(-x0, b)]
-            + [(-x0, y) for y in reversed(rows[:-1])])
-    surfaces.append(geo.addPlaneSurface([geo.addCurveLoop(chain(core)),
-                                         geo.addCurveLoop(notch)]))
+    right = [(x0, y) for y in rows[1:]]
+    if half:  # the half slot opens onto the cut x = 0
+        notch = chain([(0, w), (c, w), (c, -w), (0, -w)])
+        core = [(0, -b), (x0, -b)] + right + [(0, b), (0, w), (c, w), (c, -w), (0, -w),
+                                              (0, -b)]
+        surfaces.append(geo.addPlaneSurface([geo.addCurveLoop(chain(core))]))
+    else:
+        slot = [(-c, -w), (0, -w), (c, -w), (c, w), (0, w), (-c, w)]
+        notch = chain(slot + slot[:1])
+        core = ([(-x0, -b), (x0, -b)] + right + [(-x0, b)]
+                + [(-x0, y) for y in reversed(rows[:-1])])
+        surfaces.append(geo.addPlaneSurface([geo.addCurveLoop(chain(core)),
+                                             geo.addCurveLoop(notch)]))
     for sign in (1, -1):  # the parts outside the band, above and below it
         ly = [y for y in ys if sign * y >= b * (1 - 1e-12)][::sign]
-        edge = [(-W, sign * b), (-x0, sign * b), (x0, sign * b)]
-        loop = edge + [(W, y) for y in ly] + [(-W, y) for y in reversed(ly)]  # closed
+        if half:
+            loop = [(0, sign * b), (x0, sign * b)] + [(W, y) for y in ly] + \
+                [(0, sign * L), (0, sign * b)]
+        else:
+            edge = [(-W, sign * b), (-x0, sign * b), (x0, sign * b)]
+            loop = edge + [(W, y) for y in ly] + [(-W, y) for y in reversed(ly)]  # closed
         surfaces.append(geo.addPlaneSurface([geo.addCurveLoop(chain(loop[::sign]))]))
     for surf, corners in structured:
         geo.mesh.setTransfiniteSurface(surf, "Alternate", corners)
@@ -140,9 +154,14 @@ def build_gap_test_model(width=0.05, height=0.05, notch_length=0.016, notch_widt
     for y_lo, y_hi in zip(ys, ys[1:]):
         clipped = gp - 1e-15 <= abs(0.5 * (y_lo + y_hi)) <= e + 1e-15
         side[RIGHT if clipped else SIDE_FREE].append(abs(line((W, y_lo), (W, y_hi))))
-        side[LEFT if clipped else SIDE_FREE].append(abs(line((-W, y_lo), (-W, y_hi))))
-    groups = {BOTTOM: [abs(line((-W, -L), (W, -L)))], TOP: [abs(line((W, L), (-W, L)))],
+        if not half:
+            side[LEFT if clipped else SIDE_FREE].append(abs(line((-W, y_lo), (-W, y_hi))))
+    x_left = 0 if half else -W
+    groups = {BOTTOM: [abs(line((x_left, -L), (W, -L)))], TOP: [abs(line((W, L), (x_left, L)))],
               NOTCH: [abs(t) for t in notch], **side}
+    if half:
+        cut = [(0, -L), (0, -b), (0, -w)], [(0, w), (0, b), (0, L)]
+        groups[SYMMETRY] = [abs(t) for part in cut for t in chain(part)]
     if layers:
         groups = _extruded_groups(groups, thickness)
     for tag, tags in groups.items():
@@ -211,7 +230,8 @@ def _gap_test_mesh(scene: Scene, comm):
             build_gap_test_model(g.width, g.height, g.notch_length, g.notch_width,
                                  m.far_size, m.band_size, m.band_height,
                                  g.clip_extent, g.clip_gap, m.band_cell_length,
-                                 m.notch_size, thickness, layers)
+                                 m.notch_size, thickness, layers,
+                                 half=scene.model.left_right == "symmetric")
     else:
         error = None
     error = comm.bcast(error, root=rank)

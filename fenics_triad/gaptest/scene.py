@@ -188,6 +188,9 @@ class ModelSettings:
                                 "there; no bending or buckling of the sheet: the "
                                 "symmetric half is meshed), or free",
                                 "symmetric", "free")
+    left_right: str = _choice("whole", "the whole specimen, or its right half x >= 0 with "
+                              "u_x = 0 on x = 0 (the two crack tips run alike; forces "
+                              "and energies doubled)", "whole", "symmetric")
     degree: int = _key(1, "", "Lagrange degree of u (e33 is DG of degree - 1)",
                        choices=(1, 2))
     quadrature_degree: int = _count(1, "dx rule; the history lives at its points", high=8)
@@ -394,6 +397,9 @@ def _check(s: Scene, source: str) -> None:
         if m.file:
             raise InputError("mesh.file", "3D specimens are generated (a mesh file is a 2D "
                              "sheet; model.dimension = 3)", source)
+    if m.file and s.model.left_right == "symmetric":
+        raise InputError("model.left_right", "the symmetric half is generated (a mesh "
+                         "file is the whole sheet)", source)
     if not m.file:
         n = estimated_cells(s)
         if n > m.max_cells:

@@ -35,7 +35,7 @@ from ..model.knit import plain_jersey
 from ..model.parameters import load_parameters
 from . import checkpoint
 from .controller import dissipation_phase, opening_phase
-from .mesh import BOTTOM, LEFT, RIGHT, TOP, check_mesh_file, gap_test_mesh
+from .mesh import BOTTOM, LEFT, RIGHT, SYMMETRY, TOP, check_mesh_file, gap_test_mesh
 from .output import (
     DirectoryLock,
     ResultWriter,
@@ -124,10 +124,14 @@ class GapTest:
             msh, facets = gap_test_mesh(scene, comm)
         self.mesh, self.facets = msh, facets
         self.dim = msh.topology.dim
+        #: the specimen's parts the mesh stands for: 2 for the right half x >= 0
+        #: (model.left_right "symmetric"), else 1
+        self.mirror = 2 if scene.model.left_right == "symmetric" else 1
         #: what turns the forms' integrals into the specimen's (J, N): its thickness H0 in
         #: 2D (they are per unit thickness), in 3D H0 over the thickness meshed (1, or 2
-        #: for the symmetric half z in [0, H0/2], the mid-plane at z = 0)
-        self.depth = g.thickness if self.dim == 2 else g.thickness / meshed_thickness(scene)[0]
+        #: for the symmetric half z in [0, H0/2], the mid-plane at z = 0), times mirror
+        self.depth = self.mirror * (g.thickness if self.dim == 2
+                                    else g.thickness / meshed_thickness(scene)[0])
         self.h_ref = m.h_ref or g.stitch_width
         self.model = scene_model(scene, triads, self.params)
         ratio = None
@@ -197,10 +201,11 @@ class GapTest:
         per_area = self.h_ref * material_point.crack_row_fracture_work(
             self.model, self.scene.model.strain) if self.model.effects.any_damage \
             else 1.0
-        # per unit thickness in 2D, through it in 3D (the forms' units)
-        per_area *= g.thickness / self.depth
+        # per unit thickness in 2D, through it in 3D (the forms' units); a half specimen
+        # meshes whole cells of half the ligament
+        per_area *= g.thickness * self.mirror / self.depth
         cell = per_area * (mesh_keys.band_cell_length or mesh_keys.band_size)
-        ligament = per_area * (g.width - g.notch_length)
+        ligament = per_area * (g.width - g.notch_length) / self.mirror
         return PathSettings(sol.initial_step, sol.max_step, sol.min_step,
                             release_cap=sol.release_step * cell,
                             switch_release=min(sol.release_switch * ligament,
@@ -227,6 +232,9 @@ class GapTest:
             dofs = fem.locate_dofs_geometrical(
                 (Wu.sub(0), V0), lambda x: np.isclose(x[0], 0.0) & np.isclose(x[1], -L))
             bcs.append(fem.dirichletbc(zero, dofs[0], Wu.sub(0)))
+        if self.mirror == 2:  # the cut x = 0 of the symmetric half: u_x = 0
+            dofs = fem.locate_dofs_topological(Wu.sub(0), fdim, f.find(SYMMETRY))
+            bcs.append(fem.dirichletbc(zero, dofs, Wu.sub(0)))
         if self.dim == 3 and self.scene.model.out_of_plane == "symmetric":
             # the mesh is the half z in [0, H0/2]: its mid-plane z = 0 stays flat, so the
             # sheet cannot bend out of its plane (the compressed crack flanks of a thin
@@ -283,8 +291,8 @@ class GapTest:
                     & np.isclose(x[1], s, atol=1e-9))[0]
                 owned = dofs[dofs < n_owned]
                 n = self.comm.allreduce(len(owned))
-                if n:
-                    c.array[owned] = sign / (len(points) * n)
+                if n:  # a point given twice counts twice
+                    c.array[owned] += sign / (len(points) * n)
                     found += 1
         if found != 2 * len(points):
             c.destroy()
@@ -306,7 +314,9 @@ class GapTest:
         notch = [(0.0, g.notch_width / 2)]
         c_notch = self._gauge_vector(notch)
         y_end = self.scene.mesh.band_height / 2
-        c = self._gauge_vector(notch + [(-g.width / 2, y_end), (g.width / 2, y_end)],
+        # the symmetric half: its right end stands for both
+        left = -g.width / 2 if self.mirror == 1 else g.width / 2
+        c = self._gauge_vector(notch + [(left, y_end), (g.width / 2, y_end)],
                                required=False)
         if c is None:
             log.warning("no nodes at the ligament ends (+-W/2, +-band_height/2): "
@@ -342,7 +352,8 @@ def compile_scene(scene: Scene, comm=MPI.COMM_WORLD, triads=None) -> float:
     t0 = time.perf_counter()
     gap_test = GapTest(scene, comm, triads=triads)
     g = scene.geometry
-    _Regions(gap_test.mesh, scene.mesh, gap_test.depth, g.notch_length / 2)
+    _Regions(gap_test.mesh, scene.mesh, gap_test.depth, g.notch_length / 2,
+             gap_test.mirror == 2)
     gap_test.solver.destroy()
     return time.perf_counter() - t0
 
@@ -451,7 +462,8 @@ class GapTestRun:
                                    scene.output.fields_every,
                                    continue_at=self.state.step if checkpoint_data is not None
                                    else None)
-        self.regions = _Regions(gap_test.mesh, scene.mesh, self.depth, self.C0 / 2)
+        self.regions = _Regions(gap_test.mesh, scene.mesh, self.depth, self.C0 / 2,
+                                gap_test.mirror == 2)
         if self.cells:
             self.writer.add_cell_field(
                 "dissipated_energy_J_m3",
@@ -713,8 +725,10 @@ class _Regions:
     |y| <= band_height/2, the rest of the specimen, and rows of band_size by distance
     from the crack line (cell midpoints)."""
 
-    def __init__(self, msh, mesh_scene: MeshSettings, depth: float, tip: float):
-        """``depth``: the thickness a cell's area stands for (2D), 1 in 3D."""
+    def __init__(self, msh, mesh_scene: MeshSettings, depth: float, tip: float,
+                 mirrored: bool = False):
+        """``depth``: what a cell's area (2D) or volume (3D) is multiplied by for the
+        specimen's; ``mirrored``: the mesh is the right half, its tip stands for both."""
         from dolfinx import mesh as dmesh
         from dolfinx.fem import petsc as fem_petsc
 
@@ -723,7 +737,7 @@ class _Regions:
         n = msh.topology.index_map(tdim).size_local
         mid = dmesh.compute_midpoints(msh, tdim, np.arange(compat.num_local_cells(msh),
                                                             dtype=np.int32))
-        self.n_cells, self.x, self.tip = len(mid), mid[:n, 0], tip
+        self.n_cells, self.x, self.tip, self.mirrored = len(mid), mid[:n, 0], tip, mirrored
         y = np.abs(mid[:n, 1])
         s, b = mesh_scene.band_size, mesh_scene.band_height / 2
         self.row = y < s / 2
@@ -746,7 +760,7 @@ class _Regions:
             x = side * self.x[broken & (side * self.x > 0)]
             reach = float(x.max()) - self.tip if x.size else 0.0
             out.append(self.comm.allreduce(max(reach, 0.0), op=MPI.MAX))
-        return out[0], out[1]
+        return (out[1], out[1]) if self.mirrored else (out[0], out[1])
 
     def split(self, dissipated: np.ndarray) -> dict:
         """Summary keys: the dissipation (J) of the matrix and of the yarns, in each region
