@@ -9,6 +9,8 @@ a table cannot drift from its files. Result files:
 
 - ``results/reference/sigma_xx_<Pa>/summary.json``: ``fenics-triad sweep
   demos/gap_test.toml --sigma-xx 0,384e3,872e3`` under dissipation control;
+- ``results/reference_whole/sigma_xx_<Pa>/summary.json``: the same with
+  ``--set model.left_right='"whole"'``, the whole specimen;
 - ``results/curve_cost_quick.json``: ``benchmarks/curve_cost.py --quick --compare``;
 - ``results/path_spread_quick.json``: ``benchmarks/path_spread.py --quick``;
 - ``results/band_cohesive_law.jsonl``: ``benchmarks/band_cohesive_law.py --band-start peak``;
@@ -85,6 +87,48 @@ def reference_table(directory: Path) -> str:
     text += (f"\n\nScheme and control: {', '.join(schemes)}. "
              f"{caption([s.get('run') for s in rows])}\n")
     return text
+
+
+def _cases(directory: Path) -> dict:
+    """sigma_xx (Pa) -> summary of each case of a sweep's directory."""
+    out = {}
+    for p in directory.glob("sigma_xx_*/summary.json"):
+        s = json.loads(p.read_text())
+        out[s["sigma_xx_Pa"]] = s
+    if not out:
+        raise FileNotFoundError(f"no summary.json under {directory}")
+    return dict(sorted(out.items()))
+
+
+def left_right_table(directories: tuple[Path, Path]) -> str:
+    """The reference scene's sweep on the symmetric half (the scene's) against the whole
+    specimen (``--set model.left_right='"whole"'``): P_max, G_f, their difference, and
+    the cost of each."""
+    half, whole = (_cases(d) for d in directories)
+    head = ("| sigma_xx [kPa] | P_max whole [N] | P_max half [N] | difference "
+            "| G_f whole [J/m^2] | G_f half [J/m^2] | difference | dofs whole / half "
+            "| steps whole / half | Newton its whole / half | unstable jumps whole / half "
+            "| wall whole / half [s] |\n"
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines = [head]
+    for sxx in sorted(set(half) & set(whole)):
+        h, w = half[sxx], whole[sxx]
+        lines.append(
+            f"| {sxx / 1e3:.0f} | {_num(w['P_max_N'], '.2f')} | {_num(h['P_max_N'], '.2f')} "
+            f"| {_change(h['P_max_N'], w['P_max_N'], 2)} | {_num(w['G_f_J_m2'], '.0f')} "
+            f"| {_num(h['G_f_J_m2'], '.0f')} | {_change(h['G_f_J_m2'], w['G_f_J_m2'], 2)} "
+            f"| {w['n_dofs']} / {h['n_dofs']} | {w['n_steps']} / {h['n_steps']} "
+            f"| {w['n_newton']} / {h['n_newton']} "
+            f"| {w['n_unstable_jumps']} / {h['n_unstable_jumps']} "
+            f"| {w['wall_s']:.0f} / {h['wall_s']:.0f} |")
+    incomplete = [f"{sxx / 1e3:.0f} kPa ({name})" for name, cases in (("half", half),
+                                                                       ("whole", whole))
+                  for sxx, s in cases.items() if not s["completed"]]
+    text = "\n".join(lines)
+    if incomplete:
+        text += f"\n\nNot complete: {', '.join(incomplete)}."
+    runs = [s.get("run") for s in (*half.values(), *whole.values())]
+    return text + f"\n\n{caption(runs)}\n"
 
 
 def curve_cost_table(path: Path) -> str:
@@ -389,6 +433,7 @@ def solid_table(path: Path) -> str:
 
 TABLES = {
     "reference_sweep.md": (reference_table, RESULTS / "reference"),
+    "left_right.md": (left_right_table, (RESULTS / "reference", RESULTS / "reference_whole")),
     "curve_cost_quick.md": (curve_cost_table, RESULTS / "curve_cost_quick.json"),
     "path_spread_quick.md": (path_spread_table, RESULTS / "path_spread_quick.json"),
     "band_cohesive_law.md": (band_table, RESULTS / "band_cohesive_law.jsonl"),

@@ -238,6 +238,17 @@ def test_a_solid_refuses_the_keys_of_a_sheet(tmp_path, capsys, key, value, why):
 
 
 @pytest.mark.serial
+def test_the_symmetric_half_refuses_a_mesh_file(tmp_path, capsys):
+    """A mesh file is a whole sheet: the symmetric half (generated) refuses it."""
+    mesh = tmp_path / "plain.msh"
+    _gmsh_mesh(mesh, True)
+    line = _refused(capsys, tmp_path, ["run", QUICK, "--set", 'model.left_right="symmetric"',
+                                       "--set", f"mesh.file={mesh}"], "model.left_right",
+                    QUICK)
+    assert "generated" in line
+
+
+@pytest.mark.serial
 def test_a_refused_run_leaves_an_earlier_result_as_it_was(tmp_path, capsys):
     keep = tmp_path / "keep"
     (keep / "checkpoint").mkdir(parents=True)
