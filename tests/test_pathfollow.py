@@ -891,6 +891,35 @@ def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
         assert parallel[key] == pytest.approx(serial[key], rel=1.5e-2), key
 
 
+@pytest.mark.serial
+def test_two_ranks_follow_the_serial_path_of_the_symmetric_half(tmp_path):
+    """The symmetric half (model.left_right, the reference scene's) under dissipation
+    control: serial and mpirun -n 2 take the same steps to the same curve (1e-6) through
+    the peak, and reach separation with W and G_f within the method's own error (as
+    for the whole specimen, above)."""
+    base = CLI + ["run", str(QUICK), "--quiet", "--set", 'model.left_right="symmetric"'] + \
+        [a for d in DISSIPATION for a in ("--set", d)]
+    r = subprocess.run(base + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run(MPIRUN + base + ["--out", str(tmp_path / "p")], env=MPI_ENV,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [_rows(tmp_path / d / "curve.csv") for d in ("s", "p")]
+    serial, parallel = (json.loads((tmp_path / d / "summary.json").read_text())
+                        for d in ("s", "p"))
+    shared = serial["step_P_max"] + 1
+    keys = ("control", "newton_iterations", "cuts")
+    assert all(rows[0][k][c] == rows[1][k][c] for k in range(shared) for c in keys)
+    a, b = (np.array([[float(x[k]) for k in ("displacement_m", "force_N", "work_J")]
+                      for x in r[:shared]]) for r in rows)
+    np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
+    assert parallel["P_max_N"] == pytest.approx(serial["P_max_N"], rel=1e-6)
+    assert parallel["stop_reason"] == serial["stop_reason"] == "separation"
+    for key in ("W_J", "G_f_J_m2"):
+        assert parallel[key] == pytest.approx(serial[key], rel=1.5e-2), key
+
+
 @pytest.mark.parametrize("region", ["band", "crack_row"])
 def test_the_controlled_release_is_measured_in_its_region(region):
     """solver.release_region: the cells whose release the control measures. The band's
