@@ -856,16 +856,19 @@ def test_energy_balance_through_fracture_under_dissipation_control(shared_tmp):
 
 
 @pytest.mark.serial
-def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
+@pytest.mark.parametrize("left_right", ["whole", "symmetric"])
+def test_two_ranks_follow_the_serial_dissipation_path(tmp_path, left_right):
     """Serial and mpirun -n 2 take the same steps to the same curve and booked work (1e-6)
-    through the peak and the symmetry nudge's choice of tip: the branch choices (held and
-    following history, the nudge) do not depend on the partition. Past them, MUMPS'
-    parallel factorisation (whose round-off changes from run to run) can send a solve
-    near the edge of its basin, while thousands of history components turn, to another
-    state or make it fail; the two runs then take different steps of the same method to
-    separation, and their W and G_f agree to the method's own error (the halved-step
-    test's 1.5%): which cells break last decides the tail's share of W."""
-    base = CLI + ["run", str(QUICK), "--quiet"] + [a for d in DISSIPATION for a in ("--set", d)]
+    through the peak and, on the whole specimen, the symmetry nudge's choice of tip (the
+    symmetric half has none): the branch choices (held and following history, the
+    nudge) do not depend on the partition. Past them, MUMPS' parallel factorisation
+    (whose round-off changes from run to run) can send a solve near the edge of its
+    basin, while thousands of history components turn, to another state or make it
+    fail; the two runs then take different steps of the same method to separation, and
+    their W and G_f agree to the method's own error (the halved-step test's 1.5%): which
+    cells break last decides the tail's share of W."""
+    base = CLI + ["run", str(QUICK), "--quiet", "--set", f'model.left_right="{left_right}"'] \
+        + [a for d in DISSIPATION for a in ("--set", d)]
     r = subprocess.run(base + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
                        timeout=900)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -877,42 +880,17 @@ def test_two_ranks_follow_the_serial_dissipation_path(tmp_path):
                         for d in ("s", "p"))
     tips = np.array([[float(x["crack_left_m"]), float(x["crack_right_m"])] for x in rows[0]])
     nudged = np.flatnonzero(tips[:, 0] != tips[:, 1])  # the tips apart: the nudge chose one
-    assert nudged.size and nudged[0] > serial["step_P_max"]
-    shared = nudged[0] + 1  # through the peak and the nudge
+    if left_right == "whole":
+        assert nudged.size and nudged[0] > serial["step_P_max"]
+        shared = nudged[0] + 1  # through the peak and the nudge
+    else:
+        assert not nudged.size  # one tip stands for both
+        shared = serial["step_P_max"] + 1  # through the peak
     keys = ("control", "newton_iterations", "cuts")
     assert all(rows[0][k][c] == rows[1][k][c] for k in range(shared) for c in keys)
     a, b = (np.array([[float(x[k]) for k in ("displacement_m", "force_N", "crack_left_m",
                                               "crack_right_m", "work_J")] for x in r[:shared]])
             for r in rows)
-    np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
-    assert parallel["P_max_N"] == pytest.approx(serial["P_max_N"], rel=1e-6)
-    assert parallel["stop_reason"] == serial["stop_reason"] == "separation"
-    for key in ("W_J", "G_f_J_m2"):
-        assert parallel[key] == pytest.approx(serial[key], rel=1.5e-2), key
-
-
-@pytest.mark.serial
-def test_two_ranks_follow_the_serial_path_of_the_symmetric_half(tmp_path):
-    """The symmetric half (model.left_right, the reference scene's) under dissipation
-    control: serial and mpirun -n 2 take the same steps to the same curve (1e-6) through
-    the peak, and reach separation with W and G_f within the method's own error (as
-    for the whole specimen, above)."""
-    base = CLI + ["run", str(QUICK), "--quiet", "--set", 'model.left_right="symmetric"'] + \
-        [a for d in DISSIPATION for a in ("--set", d)]
-    r = subprocess.run(base + ["--out", str(tmp_path / "s")], capture_output=True, text=True,
-                       timeout=900)
-    assert r.returncode == 0, r.stderr[-2000:]
-    r = subprocess.run(MPIRUN + base + ["--out", str(tmp_path / "p")], env=MPI_ENV,
-                       capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stderr[-2000:]
-    rows = [_rows(tmp_path / d / "curve.csv") for d in ("s", "p")]
-    serial, parallel = (json.loads((tmp_path / d / "summary.json").read_text())
-                        for d in ("s", "p"))
-    shared = serial["step_P_max"] + 1
-    keys = ("control", "newton_iterations", "cuts")
-    assert all(rows[0][k][c] == rows[1][k][c] for k in range(shared) for c in keys)
-    a, b = (np.array([[float(x[k]) for k in ("displacement_m", "force_N", "work_J")]
-                      for x in r[:shared]]) for r in rows)
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-6 * np.abs(a).max())
     assert parallel["P_max_N"] == pytest.approx(serial["P_max_N"], rel=1e-6)
     assert parallel["stop_reason"] == serial["stop_reason"] == "separation"
