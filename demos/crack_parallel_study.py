@@ -17,8 +17,10 @@
 #     python demos/crack_parallel_study.py OUT --quick          # the quick scene
 #
 # Options: `--scene FILE`, `--sigma-xx 0,384e3,872e3`, `--hypotheses a,b` (add `solid`
-# for the 3D specimen of `--solid-scene`), and
-# `--set section.key=value` (repeatable) to change the scene for every case. The cases
+# for the 3D specimen of `--solid-scene`),
+# `--set section.key=value` (repeatable) to change the scene for every case, and
+# `--resume` to take up the cases already in `OUT/cases` (so that runs of some
+# hypotheses side by side, each into the same OUT, are gathered by one more run). The cases
 # of a hypothesis compile once; each case's curve and summary stay under `OUT/cases`.
 
 import argparse
@@ -60,6 +62,10 @@ parser.add_argument("--solid-scene", default=str(here / "gap_test_3d_quick.toml"
                     help="the 3D scene of the hypothesis 'solid'")
 parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scene key for every case")
+parser.add_argument("--resume", action="store_true",
+                    help="take up the cases already in OUT/cases (a complete one is read, "
+                         "a stopped one goes on from its checkpoint; each must be of the "
+                         "same scene)")
 a = parser.parse_args()
 out = Path(a.out)
 scene_file = Path(a.scene or here / ("gap_test_quick.toml" if a.quick else "gap_test.toml"))
@@ -87,7 +93,9 @@ for hypothesis in hypotheses:
     for sigma in sigmas:
         scene = (solid if hypothesis == "solid" else base).updated(
             {**HYPOTHESES[hypothesis], "loading.sigma_xx": sigma, "output.fields": False})
-        summary = run_scene(scene, out / "cases" / hypothesis / f"sigma_xx_{sigma:g}", comm)
+        case_dir = out / "cases" / hypothesis / f"sigma_xx_{sigma:g}"
+        resume = a.resume and (case_dir / "checkpoint").is_dir()
+        summary = run_scene(scene, case_dir, comm, restart=resume)
         cases.append(dict(hypothesis=hypothesis, sigma_xx_Pa=sigma,
                           **{k: summary.get(k) for k in FIGURES}))
         if comm.rank == 0:

@@ -164,6 +164,17 @@ def test_crack_parallel_study_quick_mode(tmp_path):
         assert (p["H_xx"] > 0) if p["sigma_xx_Pa"] else (p["H_xx"] == 0.0)
         assert p["peak_traction_Pa"] > 0 and p["work_J_m3"] > 0
     assert (tmp_path / "crack_parallel.png").stat().st_size > 10000
+    # --resume takes the complete cases up (their summaries, wall time included) and
+    # runs only what is missing
+    again = tmp_path / "again"
+    shutil.copytree(tmp_path / "cases", again / "cases")
+    r = subprocess.run([sys.executable, str(ROOT / "demos" / "crack_parallel_study.py"),
+                        str(again), "--quick", "--sigma-xx", "0,872e3", "--hypotheses",
+                        "plane_stress", "--resume"], env=ENV, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    resumed = json.loads((again / "crack_parallel.json").read_text())["cases"]
+    assert resumed == [c for c in d["cases"] if c["hypothesis"] == "plane_stress"]
     sys.path.insert(0, str(ROOT / "docs"))
     try:
         from make_tables import crack_parallel_table

@@ -515,3 +515,15 @@ def test_petsc_lu_gives_the_mumps_curve_on_one_rank_and_is_refused_on_more(tmp_p
     assert petsc["n_steps"] == mumps["n_steps"]
     for key in ("P_max_N", "G_f_J_m2", "W_J"):
         assert petsc[key] == pytest.approx(mumps[key], rel=1e-5), key
+
+
+def test_auto_lu_is_petsc_on_one_rank_and_mumps_on_more():
+    """solver.linear_solver = "auto" factorises with PETSc's LU on one rank and with
+    MUMPS' on more; GapTest names the one used (summary.json's linear_solver)."""
+    from fenics_triad.gaptest.specimen import GapTest
+
+    comm = MPI.COMM_WORLD
+    gap_test = GapTest(load_scene(QUICK, ['solver.linear_solver="auto"']), comm)
+    expected = "petsc" if comm.size == 1 else "mumps"
+    assert gap_test.solver.linear.kind == expected
+    assert gap_test.linear_solver == expected

@@ -238,9 +238,10 @@ class SolverSettings:
     max_staggers: int = _count(30, "staggered: fixed-point passes per step before a cut")
     linear_solver: str = _choice("mumps", "solves of the Newton steps: MUMPS' LU, PETSc's "
                                  "own LU (one rank only; MUMPS where a pivot fails it), "
+                                 "\"auto\" (PETSc's on one rank, MUMPS' on more), "
                                  "or GMRES with algebraic multigrid (MUMPS where it does "
                                  "not converge)",
-                                 "mumps", "petsc", "gamg")
+                                 "mumps", "petsc", "auto", "gamg")
     rtol: float = _frac(1.0e-6, "Newton: residual norm relative to the unconstrained one",
                         high_open=True)
     atol: float = _key(1.0e-10, "", "Newton: absolute residual norm", 0.0, 1e3, low_open=True)

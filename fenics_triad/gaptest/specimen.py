@@ -116,6 +116,11 @@ class GapTest:
         paper's plain jersey at the scene's stitch size)."""
         self.scene, self.comm = scene, comm
         g, m = scene.geometry, scene.model
+        # "auto": PETSc's LU where it can serve (one rank: a third of MUMPS' time per
+        # factorisation on the reference scene), MUMPS' elsewhere
+        self.linear_solver = scene.solver.linear_solver
+        if self.linear_solver == "auto":
+            self.linear_solver = "petsc" if comm.size == 1 else "mumps"
         if scene.solver.linear_solver == "petsc" and comm.size > 1:
             raise InputError("solver.linear_solver", f"'petsc' is PETSc's LU on one rank; "
                              f"on {comm.size} ranks use 'mumps'", scene.source)
@@ -171,7 +176,7 @@ class GapTest:
         self.notch_gauge, control = self._opening_vectors()
         self.solver = BorderedNewton(self.problem, bcs, grip, control,
                                      sol.rtol, sol.atol, sol.max_iterations,
-                                     linear_solver=sol.linear_solver)
+                                     linear_solver=self.linear_solver)
         self.path_settings = self._path_settings() if sol.control == "dissipation" else None
         self._right_uy = None
         self.n_dofs = self.problem.W.dofmap.index_map.size_global * \
@@ -675,7 +680,7 @@ class GapTestRun:
                     n_dofs=gap_test.n_dofs, wall_s=time.perf_counter() - self.wall0,
                     jit_s=gap_test.jit_s,
                     n_factorisations=self.factorised_before + gap_test.solver.n_factorisations,
-                    linear_solver=sol.linear_solver,
+                    linear_solver=gap_test.linear_solver,
                     n_lu_fallbacks=self.fallbacks_before + gap_test.solver.linear.n_fallbacks,
                     step_P_max=st.step_Pmax, step_first_matrix_damage=st.first_matrix,
                     step_first_yarn_rupture=st.first_rupture, h_ref_m=gap_test.h_ref,
