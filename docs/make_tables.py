@@ -10,7 +10,8 @@ a table cannot drift from its files. Result files:
 - ``results/reference/sigma_xx_<Pa>/summary.json``: ``fenics-triad sweep
   demos/gap_test.toml --sigma-xx 0,384e3,872e3`` under dissipation control;
 - ``results/reference_whole/sigma_xx_<Pa>/summary.json``: the same with
-  ``--set model.left_right='"whole"'``, the whole specimen;
+  ``--set model.left_right='"whole"' --set solver.max_iterations=40 --set
+  solver.linear_solver='"mumps"'``, the whole specimen;
 - ``results/curve_cost_quick.json``: ``benchmarks/curve_cost.py --quick --compare``;
 - ``results/path_spread_quick.json``: ``benchmarks/path_spread.py --quick``;
 - ``results/band_cohesive_law.jsonl``: ``benchmarks/band_cohesive_law.py --band-start peak``;
@@ -21,7 +22,9 @@ a table cannot drift from its files. Result files:
 - ``results/sweep_cost_quick.json``: ``benchmarks/sweep_cost.py``;
 - ``results/solid_vs_sheet_quick.json``: ``benchmarks/solid_vs_sheet.py``;
 - ``results/crack_parallel_quick/crack_parallel.json``: ``demos/crack_parallel_study.py
-  docs/results/crack_parallel_quick --quick``.
+  docs/results/crack_parallel_quick --quick``;
+- ``results/crack_parallel_reference/crack_parallel.json``: ``demos/crack_parallel_study.py
+  OUT --hypotheses plane_stress,incompressible,in_plane_triads`` (the reference scene).
 """
 
 from __future__ import annotations
@@ -445,6 +448,8 @@ TABLES = {
     "sweep_cost_quick.md": (sweep_cost_table, RESULTS / "sweep_cost_quick.json"),
     "crack_parallel_quick.md": (crack_parallel_table,
                                 RESULTS / "crack_parallel_quick" / "crack_parallel.json"),
+    "crack_parallel_reference.md": (crack_parallel_table, RESULTS / "crack_parallel_reference"
+                                    / "crack_parallel.json"),
 }
 
 
