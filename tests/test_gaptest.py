@@ -376,7 +376,7 @@ def test_energy_balance_through_fracture(shared_tmp, axis):
     assert min(s["dissipated_matrix_J"], s["dissipated_yarn_J"]) > 0  # both broke
 
 
-@pytest.mark.slow  # three reference runs, about two hours serially
+@pytest.mark.slow  # three reference runs, about 15 minutes serially
 def test_crack_band_makes_G_f_mesh_objective(tmp_path):
     """Reference scene (each law's band branch from the crack-row point's peak, cells
     0.5 mm long along the ligament and at the slot): G_f within 5% when its band, h_ref/4,
