@@ -453,6 +453,61 @@ def test_dissipation_steps_hold_cycling_points_from_their_first_solve():
     assert path.sizes["dissipation"] == pytest.approx(0.05)
 
 
+
+@pytest.mark.parametrize("hard", [False, True])
+def test_quick_steps_after_a_cut_grow_back_to_the_cut_step_s_size(hard):
+    """DissipationPath: after a step that converged at 0.1 after a cut (the next sized
+    0.05), a step within the target grows by ``recovery`` up to 0.1, and the rule's own
+    growth (0.5^((n - 4)/4) for n = 3) takes over there; a step over the target in
+    between (``hard``) ends the recovery: the usual rule from there. The controller
+    goes on so from its checkpointed state."""
+    from fenics_triad.fem.pathfollow import DissipationPath, PathSettings
+
+    quick = 0.5 ** (-1 / 4)
+    solver = _ScriptedSolver([(True, 3, 0.2), (False, 16, None), (True, 3, None)]
+                             + ([(True, 6, None)] if hard else []) + [(True, 3, None)] * 3)
+    path = DissipationPath(solver, PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0,
+                                                switch_release=1e-3))
+    path.accepted(path.step(), 1e-5)
+    path.accepted(path.step(), 1e-6)
+    assert path.sizes["dissipation"] == pytest.approx(0.05)
+    # on from the controller's checkpoint state, as a restart goes on
+    state, arrays = json.loads(json.dumps(path.state())), path.trail_arrays()
+    path = DissipationPath(solver, path.settings)
+    path.restore(state, arrays)
+    if hard:
+        path.accepted(path.step(), 1e-6)
+        expected = [0.05 * 0.5 ** 0.5 * quick ** k for k in (1, 2, 3)]
+    else:
+        expected = [0.1, 0.1 * quick, 0.1 * quick ** 2]
+    sizes = []
+    for _ in range(3):
+        path.accepted(path.step(), 1e-6)
+        sizes.append(path.sizes["dissipation"])
+    assert sizes == pytest.approx(expected, rel=1e-12)
+    assert not solver.script
+
+def test_steps_shrunk_to_the_floor_without_a_cut_hand_over_to_opening_control():
+    """DissipationPath: converged dissipation steps over the target (8 iterations against
+    4: halved each) shrink until below 1e-2 switch_release, and there opening control
+    goes on from the last opening increment, as it does where a cut reaches that floor
+    (else the steps shrink on to round-off, releasing nothing)."""
+    from fenics_triad.fem.pathfollow import DissipationPath, PathSettings
+
+    solver = _ScriptedSolver([(True, 3, 0.2)] + [(True, 8, None)] * 15)
+    path = DissipationPath(solver, PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0,
+                                                switch_release=1e-3))
+    path.accepted(path.step(), 1e-5)
+    modes = []
+    for _ in range(15):
+        out = path.step()
+        path.accepted(out, 2e-6)
+        modes.append(path.mode)
+    assert out.mode == "dissipation" and out.size == pytest.approx(0.2 * 0.5 ** 14)
+    assert modes == ["dissipation"] * 14 + ["opening"]  # 0.2 / 2^15 < 1e-5
+    assert path.sizes["opening"] == 2e-6
+
+
 @pytest.mark.parametrize("snaps", [True, False])
 def test_a_step_cut_max_cuts_times_ends_in_the_jump_once(snaps, monkeypatch):
     """DissipationPath: a dissipation step that fails max_cuts times at the attempt limit,
@@ -826,6 +881,28 @@ def test_quick_scene_to_separation_under_dissipation_control(tmp_path):
     mu, mP = machine_curve(case["u"], case["P"])
     assert np.diff(mu).min() >= 0 and len(mu) < len(case["u"])
     assert np.sum(0.5 * (mP[1:] + mP[:-1]) * np.diff(mu)) == pytest.approx(s["W_J"], rel=1e-6)
+
+
+@pytest.mark.serial
+def test_a_restart_under_dissipation_control_goes_on_as_the_uninterrupted_run(tmp_path):
+    """The quick scene under dissipation control stopped at step 65, a step after one that
+    was cut (so the checkpoint holds the controller's sizes and predictor trail), and
+    restarted: the uninterrupted run's curve, every
+    column but the wall clock, and its Newton iterations."""
+    whole = run_scene(load_scene(QUICK, DISSIPATION), tmp_path / "a", MPI.COMM_SELF)
+    stopped = run_scene(load_scene(QUICK, DISSIPATION + ["solver.max_steps=65"]),
+                        tmp_path / "b", MPI.COMM_SELF)
+    assert whole["completed"] and not stopped["completed"]
+    rows = _rows(tmp_path / "b" / "curve.csv")
+    assert sum(int(r["cuts"]) for r in rows) > 0 and rows[-1]["control"] == "dissipation"
+    resumed = run_scene(load_scene(QUICK, DISSIPATION), tmp_path / "b", MPI.COMM_SELF,
+                        restart=True)
+
+    def columns(d):
+        return [ln.rsplit(",", 1)[0] for ln in (d / "curve.csv").read_text().splitlines()]
+    assert columns(tmp_path / "b") == columns(tmp_path / "a")
+    assert resumed["n_newton"] == whole["n_newton"]
+    assert resumed["G_f_J_m2"] == whole["G_f_J_m2"]
 
 
 @pytest.mark.serial

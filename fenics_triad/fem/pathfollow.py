@@ -15,12 +15,18 @@ Step sizes follow Newton's iteration count over the step's attempts (target
 ``target_iterations``: grow by at most ``growth``, shrink by 0.5^((n - target)/4), as
 PyFEM's dissipated-energy solver does), ``dtau`` is capped by ``release_cap``. A step
 cut on the way is therefore shrunk once more: after a cut a cell is snapping, and a next
-step sized by the converged solve alone failed again and again on the reference scene. A
+step sized by the converged solve alone failed again and again on the reference scene.
+Past that, a step that converges in fewer iterations than the target grows by up to
+``recovery`` (not ``growth``) until it is back at the size the cut step converged at: the
+cut is a kink crossed (a point's onset, a stage's end), not a harder stretch of path, and
+regrowing from half that size by at most 1.25x a step took a quarter of the reference
+scene's steps at 0 kPa. A
 dissipation step is predicted by extrapolating (w, lambda) from the last two, and its
 points that turn between loading and unloading twice are held at kappa_n (under the
 other controls only once a solve of the step has failed; HistoryBounds). A failed solve
-is cut by ``cut``; below ``switch_release`` a dissipation step gives way to opening
-control (nothing releases there any more: an arrested crack reloads), and an opening
+is cut by ``cut``; below 1e-2 ``switch_release`` (cut there, or shrunk there by converged
+steps) a dissipation step gives way to opening control (nothing releases there any more:
+an arrested crack reloads), and an opening
 step that releases more than ``release_cap`` is cut and handed back; if dissipation
 control then finds no state down to its floor, that opening step is taken when it comes
 back (a converged state that releases more than the cap, rather than a jump). A dissipation step
@@ -72,6 +78,8 @@ class PathSettings:
     attempt_margin: int = 6
     max_iterations: int = 40
     growth: float = 1.25
+    #: growth of a quick step back to the size of the last step that needed cuts
+    recovery: float = 2.0
     cut: float = 0.5
     #: a dissipation step whose grip moves more than this times the largest of its last
     #: five has left the path
@@ -87,6 +95,8 @@ class PathSettings:
                              f"got {self}")
         if not (1 <= self.patient_cuts <= self.max_cuts):
             raise ValueError(f"PathSettings: need 1 <= patient_cuts <= max_cuts, got {self}")
+        if not (1 <= self.growth <= self.recovery):
+            raise ValueError(f"PathSettings: need 1 <= growth <= recovery, got {self}")
         if not (0 < self.switch_release < self.release_cap):
             raise ValueError(f"PathSettings: need 0 < switch_release < release_cap, got {self}")
 
@@ -132,12 +142,16 @@ class DissipationPath:
         self._travel: list[float] = []  # grip positions of recent steps
         # patient: attempts run to max_iterations, not attempt_limit (a hard stretch)
         self._patient = False
+        # the size of the last dissipation step that converged after cuts: quick steps
+        # grow back to it by up to settings.recovery
+        self._recover = 0.0
 
     # -- the controller's state (checkpoints) ------------------------------------------
     def state(self) -> dict:
         """JSON-able controller state (the predictor's trail goes with the arrays)."""
         return dict(mode=self.mode, sizes=dict(self.sizes), last_opening=self.last_opening,
                     travel=list(self._travel), patient=self._patient,
+                    recover=self._recover,
                     trail_sizes=[t[2] for t in self._trail],
                     trail_lams=[t[1] for t in self._trail])
 
@@ -150,6 +164,7 @@ class DissipationPath:
         self.mode, self.sizes = state["mode"], dict(state["sizes"])
         self.last_opening, self._travel = state["last_opening"], list(state["travel"])
         self._patient = bool(state.get("patient", False))
+        self._recover = float(state.get("recover", 0.0))
         self._trail = [(np.asarray(arrays[f"trail{k}"]), lam, size) for k, (lam, size)
                        in enumerate(zip(state["trail_lams"], state["trail_sizes"]))]
 
@@ -376,7 +391,20 @@ class DissipationPath:
             if opening_increment > 0:
                 self.last_opening = opening_increment
             factor = min(max(0.5 ** ((n - st.target_iterations) / 4), st.cut), st.growth)
+            if outcome.cuts:
+                self._recover = outcome.size
+            elif n < st.target_iterations and outcome.size < self._recover:
+                factor = min(st.recovery, self._recover / outcome.size)
+            elif n > st.target_iterations:
+                self._recover = 0.0  # a harder stretch: the usual rule from here
             self.sizes[mode] = min(outcome.size * factor, st.release_cap)
+            if self.sizes[mode] < 1e-2 * st.switch_release and self.solver.c is not None:
+                # shrunk to dissipation control's floor by converged steps (each over the
+                # target): nothing worth steering releases, as where a cut reaches it
+                # (_handover); else the steps shrink on to round-off
+                self.mode = "opening"
+                self.sizes["opening"] = max(self.last_opening, st.min_step)
+                log.debug("dissipation step below its floor: opening control")
             return
         self._trail.clear()
         if mode == "opening":
