@@ -487,25 +487,34 @@ def test_quick_steps_after_a_cut_grow_back_to_the_cut_step_s_size(hard):
     assert sizes == pytest.approx(expected, rel=1e-12)
     assert not solver.script
 
-def test_steps_shrunk_to_the_floor_without_a_cut_hand_over_to_opening_control():
-    """DissipationPath: converged dissipation steps over the target (8 iterations against
-    4: halved each) shrink until below 1e-2 switch_release, and there opening control
-    goes on from the last opening increment, as it does where a cut reaches that floor
-    (else the steps shrink on to round-off, releasing nothing)."""
+@pytest.mark.parametrize("iterations", [5, 8])
+def test_steps_drifted_to_the_floor_hand_over_to_opening_control(iterations):
+    """DissipationPath: converged dissipation steps just over the target (5 iterations
+    against 4: shrunk by 0.5^(1/4) each) drift below 1e-2 switch_release, and there
+    opening control goes on from the last opening increment, as it does where a cut
+    reaches that floor (else the steps shrink on to round-off, releasing nothing).
+    Steps that struggle (8 iterations: halved each) are a snap under way and stay under
+    dissipation control below the floor."""
     from fenics_triad.fem.pathfollow import DissipationPath, PathSettings
 
-    solver = _ScriptedSolver([(True, 3, 0.2)] + [(True, 8, None)] * 15)
+    factor = 0.5 ** ((iterations - 4) / 4)
+    n = int(np.ceil(np.log(1e-5 / 0.2) / np.log(factor)))  # steps to below 1e-5
+    solver = _ScriptedSolver([(True, 3, 0.2)] + [(True, iterations, None)] * n)
     path = DissipationPath(solver, PathSettings(1e-5, 1e-3, 1e-9, release_cap=1.0,
                                                 switch_release=1e-3))
     path.accepted(path.step(), 1e-5)
     modes = []
-    for _ in range(15):
+    for _ in range(n):
         out = path.step()
         path.accepted(out, 2e-6)
         modes.append(path.mode)
-    assert out.mode == "dissipation" and out.size == pytest.approx(0.2 * 0.5 ** 14)
-    assert modes == ["dissipation"] * 14 + ["opening"]  # 0.2 / 2^15 < 1e-5
-    assert path.sizes["opening"] == 2e-6
+    assert out.mode == "dissipation" and out.size == pytest.approx(0.2 * factor ** (n - 1))
+    assert path.sizes["dissipation"] < 1e-5 <= out.size
+    if iterations == 5:
+        assert modes == ["dissipation"] * (n - 1) + ["opening"]
+        assert path.sizes["opening"] == 2e-6
+    else:
+        assert modes == ["dissipation"] * n
 
 
 @pytest.mark.parametrize("snaps", [True, False])

@@ -24,8 +24,9 @@ scene's steps at 0 kPa. A
 dissipation step is predicted by extrapolating (w, lambda) from the last two, and its
 points that turn between loading and unloading twice are held at kappa_n (under the
 other controls only once a solve of the step has failed; HistoryBounds). A failed solve
-is cut by ``cut``; below 1e-2 ``switch_release`` (cut there, or shrunk there by converged
-steps) a dissipation step gives way to opening control (nothing releases there any more:
+is cut by ``cut``; below 1e-2 ``switch_release`` (cut there, or drifted there by steps
+that converge within one iteration over the target) a dissipation step gives way to
+opening control (nothing releases there any more:
 an arrested crack reloads), and an opening
 step that releases more than ``release_cap`` is cut and handed back; if dissipation
 control then finds no state down to its floor, that opening step is taken when it comes
@@ -398,10 +399,13 @@ class DissipationPath:
             elif n > st.target_iterations:
                 self._recover = 0.0  # a harder stretch: the usual rule from here
             self.sizes[mode] = min(outcome.size * factor, st.release_cap)
-            if self.sizes[mode] < 1e-2 * st.switch_release and self.solver.c is not None:
-                # shrunk to dissipation control's floor by converged steps (each over the
-                # target): nothing worth steering releases, as where a cut reaches it
-                # (_handover); else the steps shrink on to round-off
+            drift = outcome.cuts == 0 and n <= st.target_iterations + 1
+            if (drift and self.sizes[mode] < 1e-2 * st.switch_release
+                    and self.solver.c is not None):
+                # drifted to dissipation control's floor by steps that converge just over
+                # the target: nothing worth steering releases, as where a cut reaches it
+                # (_handover); else the steps shrink on to round-off. Steps that struggle
+                # are a snap under way, which dissipation control is there to trace.
                 self.mode = "opening"
                 self.sizes["opening"] = max(self.last_opening, st.min_step)
                 log.debug("dissipation step below its floor: opening control")
