@@ -26,9 +26,8 @@ points that turn between loading and unloading twice are held at kappa_n (under 
 other controls only once a solve of the step has failed; HistoryBounds). A failed solve
 is cut by ``cut``; below 1e-2 ``switch_release`` (cut there, or drifted there by steps
 that converge within one iteration over the target) a dissipation step gives way to
-opening control (nothing releases there any more:
-an arrested crack reloads), and an opening
-step that releases more than ``release_cap`` is cut and handed back; if dissipation
+opening control (nothing releases there any more: an arrested crack reloads), and an
+opening step that releases more than ``release_cap`` is cut and handed back; if dissipation
 control then finds no state down to its floor, that opening step is taken when it comes
 back (a converged state that releases more than the cap, rather than a jump). A dissipation step
 whose grip moves more than 4x the largest of its last five is refused as well: it has
