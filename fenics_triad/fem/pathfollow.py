@@ -105,6 +105,11 @@ class PathSettings:
         """Newton iterations of an attempt before it is cut."""
         return min(self.max_iterations, self.target_iterations + self.attempt_margin)
 
+    @property
+    def dissipation_floor(self) -> float:
+        """The smallest dissipation step: below it nothing worth steering releases."""
+        return 1e-2 * self.switch_release
+
 
 @dataclasses.dataclass
 class StepOutcome:
@@ -330,11 +335,11 @@ class DissipationPath:
     def _handover(self, mode: str, reason: str) -> str | None:
         """The control to go on with after a cut (None: the same; "stop": none)."""
         st, size = self.settings, self.sizes[mode]
-        if mode == "dissipation" and size < 1e-2 * st.switch_release:
+        if mode == "dissipation" and size < st.dissipation_floor:
             # nothing releases nearby: an arrested crack reloads elastically
             if self.solver.c is None:
                 return "stop"
-            self.sizes["opening"] = max(self.last_opening, st.min_step)
+            self._reload()
             return "opening"
         if mode == "opening" and ("released" in reason or size < max(
                 st.min_step, 1e-3 * self.last_opening)):
@@ -345,6 +350,11 @@ class DissipationPath:
         if mode == "grip" and size < st.min_step:
             return "stop"
         return None
+
+    def _reload(self) -> None:
+        """Opening control's next size where dissipation control gives way at its floor
+        (an arrested crack reloads): the last opening increment."""
+        self.sizes["opening"] = max(self.last_opening, self.settings.min_step)
 
     def _refusal(self, mode, size, lam_n, released, waive_release=False) -> str:
         """Why a converged step is not taken ("" if it is). ``waive_release``: an opening
@@ -399,14 +409,13 @@ class DissipationPath:
                 self._recover = 0.0  # a harder stretch: the usual rule from here
             self.sizes[mode] = min(outcome.size * factor, st.release_cap)
             drift = outcome.cuts == 0 and n <= st.target_iterations + 1
-            if (drift and self.sizes[mode] < 1e-2 * st.switch_release
-                    and self.solver.c is not None):
+            if drift and self.sizes[mode] < st.dissipation_floor and self.solver.c is not None:
                 # drifted to dissipation control's floor by steps that converge just over
                 # the target: nothing worth steering releases, as where a cut reaches it
                 # (_handover); else the steps shrink on to round-off. Steps that struggle
                 # are a snap under way, which dissipation control is there to trace.
                 self.mode = "opening"
-                self.sizes["opening"] = max(self.last_opening, st.min_step)
+                self._reload()
                 log.debug("dissipation step below its floor: opening control")
             return
         self._trail.clear()
