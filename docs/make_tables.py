@@ -9,7 +9,9 @@ a table cannot drift from its files. Result files:
 
 - ``results/reference/sigma_xx_<Pa>/summary.json``: ``fenics-triad sweep
   demos/gap_test.toml --sigma-xx 0,384e3,872e3`` under dissipation control;
-- ``results/reference_whole/sigma_xx_<Pa>/summary.json``: the same with
+- ``results/reference_band/sigma_xx_<Pa>/summary.json``: the same with
+  ``--set solver.release_region='"band"'``, the release measured in the crack band;
+- ``results/reference_whole/sigma_xx_<Pa>/summary.json``: the same as the band's with
   ``--set model.left_right='"whole"' --set solver.max_iterations=40 --set
   solver.linear_solver='"mumps"'``, the whole specimen;
 - ``results/curve_cost_quick.json``: ``benchmarks/curve_cost.py --quick --compare``;
@@ -103,35 +105,48 @@ def _cases(directory: Path) -> dict:
     return dict(sorted(out.items()))
 
 
-def left_right_table(directories: tuple[Path, Path]) -> str:
-    """The reference scene's sweep on the symmetric half (the scene's) against the whole
-    specimen (``--set model.left_right='"whole"'``): P_max, G_f, their difference, and
-    the cost of each."""
-    half, whole = (_cases(d) for d in directories)
-    head = ("| sigma_xx [kPa] | P_max whole [N] | P_max half [N] | difference "
-            "| G_f whole [J/m^2] | G_f half [J/m^2] | difference | dofs whole / half "
-            "| steps whole / half | Newton its whole / half | unstable jumps whole / half "
-            "| wall whole / half [s] |\n"
+def _pair_table(directories: tuple[Path, Path], names: tuple[str, str]) -> str:
+    """Two sweeps of the reference scene side by side, case by case: P_max, G_f, the
+    second's difference from the first, and the cost of each."""
+    first, second = (_cases(d) for d in directories)
+    a, b = names
+    pair = f"{a} / {b}"
+    head = (f"| sigma_xx [kPa] | P_max {a} [N] | P_max {b} [N] | difference "
+            f"| G_f {a} [J/m^2] | G_f {b} [J/m^2] | difference | dofs {pair} "
+            f"| steps {pair} | Newton its {pair} | unstable jumps {pair} "
+            f"| wall {pair} [s] |\n"
             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     lines = [head]
-    for sxx in sorted(set(half) & set(whole)):
-        h, w = half[sxx], whole[sxx]
+    for sxx in sorted(set(first) & set(second)):
+        x, y = first[sxx], second[sxx]
         lines.append(
-            f"| {sxx / 1e3:.0f} | {_num(w['P_max_N'], '.2f')} | {_num(h['P_max_N'], '.2f')} "
-            f"| {_change(h['P_max_N'], w['P_max_N'], 2)} | {_num(w['G_f_J_m2'], '.0f')} "
-            f"| {_num(h['G_f_J_m2'], '.0f')} | {_change(h['G_f_J_m2'], w['G_f_J_m2'], 2)} "
-            f"| {w['n_dofs']} / {h['n_dofs']} | {w['n_steps']} / {h['n_steps']} "
-            f"| {w['n_newton']} / {h['n_newton']} "
-            f"| {w['n_unstable_jumps']} / {h['n_unstable_jumps']} "
-            f"| {w['wall_s']:.0f} / {h['wall_s']:.0f} |")
-    incomplete = [f"{sxx / 1e3:.0f} kPa ({name})" for name, cases in (("half", half),
-                                                                       ("whole", whole))
+            f"| {sxx / 1e3:.0f} | {_num(x['P_max_N'], '.2f')} | {_num(y['P_max_N'], '.2f')} "
+            f"| {_change(y['P_max_N'], x['P_max_N'], 2)} | {_num(x['G_f_J_m2'], '.0f')} "
+            f"| {_num(y['G_f_J_m2'], '.0f')} | {_change(y['G_f_J_m2'], x['G_f_J_m2'], 2)} "
+            f"| {x['n_dofs']} / {y['n_dofs']} | {x['n_steps']} / {y['n_steps']} "
+            f"| {x['n_newton']} / {y['n_newton']} "
+            f"| {x['n_unstable_jumps']} / {y['n_unstable_jumps']} "
+            f"| {x['wall_s']:.0f} / {y['wall_s']:.0f} |")
+    incomplete = [f"{sxx / 1e3:.0f} kPa ({name})" for name, cases in ((a, first),
+                                                                       (b, second))
                   for sxx, s in cases.items() if not s["completed"]]
     text = "\n".join(lines)
     if incomplete:
         text += f"\n\nNot complete: {', '.join(incomplete)}."
-    runs = [s.get("run") for s in (*half.values(), *whole.values())]
+    runs = [s.get("run") for s in (*first.values(), *second.values())]
     return text + f"\n\n{caption(runs)}\n"
+
+
+def left_right_table(directories: tuple[Path, Path]) -> str:
+    """The whole specimen (``--set model.left_right='"whole"'``) against the symmetric
+    half, both with the release measured in the band."""
+    return _pair_table(directories, ("whole", "half"))
+
+
+def release_region_table(directories: tuple[Path, Path]) -> str:
+    """The reference scene with the release measured in the crack band against over the
+    whole specimen (the scene's)."""
+    return _pair_table(directories, ("band", "all"))
 
 
 def curve_cost_table(path: Path) -> str:
@@ -436,7 +451,10 @@ def solid_table(path: Path) -> str:
 
 TABLES = {
     "reference_sweep.md": (reference_table, RESULTS / "reference"),
-    "left_right.md": (left_right_table, (RESULTS / "reference", RESULTS / "reference_whole")),
+    "left_right.md": (left_right_table, (RESULTS / "reference_whole",
+                                         RESULTS / "reference_band")),
+    "release_region.md": (release_region_table, (RESULTS / "reference_band",
+                                                 RESULTS / "reference")),
     "curve_cost_quick.md": (curve_cost_table, RESULTS / "curve_cost_quick.json"),
     "path_spread_quick.md": (path_spread_table, RESULTS / "path_spread_quick.json"),
     "band_cohesive_law.md": (band_table, RESULTS / "band_cohesive_law.jsonl"),

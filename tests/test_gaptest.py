@@ -390,6 +390,24 @@ def test_crack_band_makes_G_f_mesh_objective(tmp_path):
         assert x["G_f_J_m2"] == pytest.approx(s[0]["G_f_J_m2"], rel=0.05)
 
 
+@pytest.mark.slow  # two reference runs at 872 kPa, 8 min
+def test_the_clip_ends_snaps_are_traced_where_the_release_is_measured_everywhere(tmp_path):
+    """Reference scene at 872 kPa: the coarse cells at the clips' ends snap while the
+    tips run. Measured over the whole specimen (the scene's release_region), dissipation
+    control traces those snaps and reaches separation with no unstable jump; measured
+    in the band, which leaves those cells out, they end in jumps. Both give the same
+    P_max and G_f (the jumps end where the traced snaps do)."""
+    ref = ROOT / "demos" / "gap_test.toml"
+    runs = {region: run_scene(load_scene(ref, ["loading.sigma_xx=872e3",
+                                               f'solver.release_region="{region}"']),
+                              tmp_path / region, MPI.COMM_SELF) for region in ("all", "band")}
+    assert all(s["completed"] and s["stop_reason"] == "separation" for s in runs.values())
+    assert runs["all"]["n_unstable_jumps"] == 0
+    assert runs["band"]["n_unstable_jumps"] >= 1
+    for key in ("P_max_N", "G_f_J_m2"):
+        assert runs["all"][key] == pytest.approx(runs["band"][key], rel=5e-3), key
+
+
 @pytest.mark.slow  # two reference runs, 4 min
 @pytest.mark.xfail(strict=True, reason="measured (staggered, structured band): G_f 10386 -> "
                    "8573 J/m^2 (-17%) from h_ref/2 to h_ref/4")
