@@ -37,8 +37,7 @@ SETS = {
     "full model": [],
     # the forms of path following: damage derived at every iterate, the release and its
     # gradient, each on the split into active and frozen cells (the reference scene's keys)
-    "full model, dissipation control": ["solver.scheme=implicit", "solver.control=dissipation",
-                                        "solver.release_region=band"],
+    "full model, dissipation control": ["solver.scheme=implicit", "solver.control=dissipation"],
 }
 
 
